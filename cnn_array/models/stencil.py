@@ -1,12 +1,20 @@
-"""Fast path of the fixed-point functional model for grid programs: row-streamed 3 x 3 stencils.
+"""Fast path of the fixed-point functional model for grid programs: streamed 3 x 3 stencil planes.
 
 Same arithmetic as ``cnn_array.models.fixed`` (bit-identical words and events, tested), laid out
-the way the chip streams it: the state sits in a padded array whose halo follows the program's
-boundary rules (open / wrap / replicate per axis, ``templates.program.grid_boundary``); each active
-tap (layer p, source layer q, slot s) is a plane of coefficients in their storage dtype (a scalar
-when space-invariant: a register, DESIGN 4); the accumulator row of a layer stays in L1 while the
-planes stream through, so the inner loop over columns is contiguous and vectorises.
-Taps that are zero for every cell are absent (DESIGN 9).
+the way the chip streams it. Each layer's state sits in a padded array (one halo cell around the
+grid, filled by the program's per-axis boundary rules, ``templates.program.grid_boundary``),
+flattened with a row pitch of ``cols + 2``: the neighbour (dr, dc) of flat index i is i + dr *
+pitch + dc for every cell, so one tap of the template is one contiguous, vectorisable multiply-add
+over a block of the array (the halo columns ride along and are discarded). Each active tap (layer
+p, source layer q, slot s) is a plane of coefficient words in the narrowest integer dtype that
+holds them, or a register when it is space-invariant (DESIGN 4); taps that are zero for every cell
+are absent (DESIGN 9). A step runs block by block (rows split over the machine's cores on large
+nets): all tap planes of a layer accumulate into an L1-resident block, which is then finalised
+(accumulator fit, rounding casts, update, events) before the next block.
+
+Two arithmetic back ends share the loop: float64 words, used whenever every raw word and partial
+sum provably stays below 2**52 (exact, and it vectorises: AVX2 has no 64-bit integer multiply,
+min/max or arithmetic shift), and int64 words otherwise (e.g. 28-bit words with 28-bit taps).
 """
 from __future__ import annotations
 
@@ -16,14 +24,15 @@ import numpy as np
 from numba import njit, prange
 
 from cnn_array.models.fixed import _KINDS, KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, FixedState
-from fixedpoint import quantize, storage_dtype
+from fixedpoint import quantize
 from fixedpoint.kernels import cast_word, fit_word
+from fixedpoint.kernels_f64 import EXACT_F64, cast_f64, fit_f64
 from fixedpoint.modes import EV_NONE, overflow_code, rounding_code
 from templates.program import Program, grid_boundary
 
 _RULE = {"open": 0, "wrap": 1, "replicate": 2}
-_NO_CONST = np.int64(-(1 << 62))    # marker: the self coefficient differs between cells
-PARALLEL_CELLS = 4096               # nets at least this large split rows over the machine's cores
+PARALLEL_CELLS = 4096               # nets at least this large split blocks over the machine's cores
+BLOCK = 1024                        # flat words per block: the accumulator block stays in L1
 
 
 @njit(cache=True)
@@ -55,92 +64,157 @@ def _fill_halo(src, rrule, crule):
 
 
 @lru_cache(maxsize=None)
-def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, exact_float: bool, consts: tuple,
+def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts: tuple, layout: tuple,
             parallel: bool):
-    """Compile the stencil step loop for one cell kind and chip arithmetic (modes frozen in).
+    """Compile the stencil step loop for one cell kind and chip arithmetic (modes and formats frozen in).
 
-    With ``exact_float`` the tap sums are accumulated in float64, which is exact (every product
-    and partial sum is an integer below 2**53, checked by the caller) and vectorises with FMA;
-    otherwise in int64.
+    ``f64`` selects float64 words (exact under the bound the caller checked) or int64 words. The
+    word formats are constants too: shift amounts and ranges fold into the code (4x faster than
+    runtime parameters). ``layout`` = (per-cell self coefficients, a bias plane, accumulator fit
+    needed) removes branches and work a program does not need. One specialisation per chip
+    arithmetic, cell kind, back end and layout.
     """
-    acc_t = np.float64 if exact_float else np.int64
-    # the word formats are frozen in as constants too: shift amounts and ranges fold into the code
-    # (4x faster than runtime parameters); one specialisation per chip arithmetic and cell kind
-    sh_u, sh_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = consts
+    word = np.float64 if f64 else np.int64
+    cast = cast_f64 if f64 else cast_word
+    fit = fit_f64 if f64 else fit_word
+    sc_u, sc_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = consts
+    has_self_plane, has_bias, acc_check = layout
+    # shifts as multiplies by powers of two (exact in both back ends; an int64 multiply by a
+    # power-of-two constant compiles to the shift)
+    sc_u, sc_w = word(sc_u), word(sc_w)
+    s_lo, s_hi, v_lo, v_hi, a_lo, a_hi, one = (word(c) for c in (s_lo, s_hi, v_lo, v_hi, a_lo, a_hi, one))
 
-    @njit(cache=True, fastmath=exact_float, parallel=parallel)
-    def run(steps, pl_start, pl_q, pl_dr, pl_dc, pl_scalar, pl_value, planes, self_coef, self_const,
-            input_coef, bias, has_bias, fixed, x, w, src, load_cells, load_words, rrule, crule, ev_step, ev_cell):
-        L, R, C = x.shape
-        xn = np.empty_like(x)
-        wn = np.empty_like(w)
-        load_at = np.full(R * C, -1, dtype=np.int64)     # cell -> index in load_cells
-        for t in range(load_cells.size):
-            load_at[load_cells[t]] = t
+    @njit(cache=True, inline="always")
+    def fit_acc(v):
+        """The accumulator fit; skipped when the caller proved no tap sum can leave its range."""
+        if acc_check:
+            return fit(v, a_lo, a_hi, a_bits, acc_omode)
+        return v, EV_NONE
+
+    @njit(cache=True, inline="always")
+    def cell(b0, xo, wo, sc):
+        """New (x, w) words of one cell from its tap sum b0, old words and self coefficient; events."""
+        if kind >= 2:
+            a, e1 = fit_acc((b0 + sc * xo) * sc_u)
+            nx, e2 = cast(a, d, s_lo, s_hi, s_bits, rmode, omode)
+            if kind == KIND_FSR:
+                nx = min(max(nx, -one), one)
+            return nx, wo, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE)
+        a, e1 = fit_acc(b0 * sc_u + (sc * wo) * sc_w)
+        nw, e2 = cast(a, d, v_lo, v_hi, v_bits, rmode, omode)
+        du, e4 = cast(nw if kind == KIND_SYMPLECTIC else wo, dv, s_lo, s_hi, s_bits, rmode, omode)
+        nx, e3 = fit(xo + du, s_lo, s_hi, s_bits, omode)
+        return nx, nw, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE) + np.int64((e3 | e4) != EV_NONE)
+
+    @njit(cache=True, inline="always")
+    def out(v):
+        """The word a neighbour sees: the output y = f(x) of a Chua-Yang cell, else the state."""
+        return min(max(v, -one), one) if kind == KIND_CHUA_YANG else v
+
+    @njit(cache=True, parallel=parallel)
+    def run(steps, shape, pl_start, pl_streamed, pl_q, pl_off, pl_value, planes, self_plane, self_const, bias,
+            live_mask, still_k, still_start, xs, ws, load_k, load_coef, load_words, rrule, crule, ev_step, ev_flat):
+        # numba's on-disk cache keys a closure on its cell values but not on decorator flags: the
+        # reference makes ``parallel`` a cell, so the serial and parallel variants do not collide
+        parallel  # noqa: B018
+        L, R2, P = shape
+        M = (R2 - 2) * P - 2            # compute range: flat indices P + 1 .. P + M
+        nb = (M + BLOCK - 1) // BLOCK
+        ev_blk = np.zeros(nb, np.int64)                 # events per block of a step
         for k in range(steps):
-            for q in range(L):
-                for r in range(R):
-                    for c in range(C):
-                        v = np.int64(x[q, r, c])
-                        if kind == KIND_CHUA_YANG:
-                            v = min(max(v, -one), one)
-                        src[q, r + 1, c + 1] = acc_t(v)
-            _fill_halo(src, rrule, crule)
-            n_ev = 0
-            for p in range(L):
-                for r in prange(R):          # rows are independent within a step
-                    base = np.zeros(C, dtype=acc_t)
-                    for j in range(pl_start[p], pl_start[p + 1]):
-                        q = pl_q[j]
-                        rr = r + 1 + pl_dr[j]
-                        c0 = 1 + pl_dc[j]
-                        if pl_scalar[j]:
-                            cv = acc_t(pl_value[j])
-                            for c in range(C):
-                                base[c] += cv * src[q, rr, c0 + c]
+            cur = k & 1
+            x = xs[cur]
+            xn = xs[1 - cur]
+            w = ws[cur]
+            wn = ws[1 - cur]
+            for b in prange(nb):
+                # every inner loop runs over 1-D views with a range() index: numba then drops its
+                # negative-index checks and the loops vectorise (4x faster than 2-D indexing)
+                k0 = b * BLOCK
+                n = min(BLOCK, M - k0)
+                acc = np.empty(n, dtype=word)
+                eb = np.empty(n, dtype=np.int64)      # events of each cell of the block, this layer
+                blk_ev = 0
+                for p in range(L):
+                    if has_bias:
+                        acc[:] = bias[p, k0:k0 + n]
+                    else:
+                        acc[:] = 0
+                    # streamed planes three at a time (one pass over acc per three taps), then the
+                    # space-invariant taps (registers)
+                    j = pl_start[p]
+                    j_end = j + pl_streamed[p]
+                    while j < j_end:
+                        o = k0 + P + 1
+                        c0 = planes[j, k0:k0 + n]
+                        x0 = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
+                        if j + 3 <= j_end:
+                            c1 = planes[j + 1, k0:k0 + n]
+                            x1 = x[pl_q[j + 1], o + pl_off[j + 1]:o + pl_off[j + 1] + n]
+                            c2 = planes[j + 2, k0:k0 + n]
+                            x2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
+                            for t in range(n):
+                                acc[t] += (word(c0[t]) * out(x0[t]) + word(c1[t]) * out(x1[t])
+                                           + word(c2[t]) * out(x2[t]))
+                            j += 3
                         else:
-                            for c in range(C):
-                                base[c] += acc_t(planes[r, j, c]) * src[q, rr, c0 + c]
-                    for c in range(C):
-                        i = r * C + c
-                        if fixed[i]:
-                            xn[p, r, c] = x[p, r, c]
-                            wn[p, r, c] = w[p, r, c]
-                            continue
-                        b0 = np.int64(base[c])
-                        if has_bias:
-                            b0 += bias[p, i]
-                        sc = self_const if self_const != _NO_CONST else np.int64(self_coef[p, i])
-                        if kind >= 2:
-                            acc = (b0 + sc * np.int64(x[p, r, c])) << sh_u
-                        else:
-                            t = load_at[i]
-                            if t >= 0:
-                                b0 += input_coef[i] * load_words[k, t, p]
-                            acc = (b0 << sh_u) + ((sc * np.int64(w[p, r, c])) << sh_w)
-                        acc, ev1 = fit_word(acc, a_lo, a_hi, a_bits, acc_omode)
-                        ev3 = EV_NONE
-                        if kind >= 2:
-                            new, ev2 = cast_word(acc, d, s_lo, s_hi, s_bits, rmode, omode)
-                            xn[p, r, c] = min(max(new, -one), one) if kind == KIND_FSR else new
-                            wn[p, r, c] = w[p, r, c]
-                        else:
-                            new, ev2 = cast_word(acc, d, v_lo, v_hi, v_bits, rmode, omode)
-                            wn[p, r, c] = new
-                            step_w = new if kind == KIND_SYMPLECTIC else np.int64(w[p, r, c])
-                            du, ev4 = cast_word(step_w, dv, s_lo, s_hi, s_bits, rmode, omode)
-                            xn[p, r, c], ev3 = fit_word(np.int64(x[p, r, c]) + du, s_lo, s_hi, s_bits, omode)
-                            ev3 = ev3 if ev3 != EV_NONE else ev4
-                        if ev1 != EV_NONE or ev2 != EV_NONE or ev3 != EV_NONE:
-                            e = np.int64(ev1 != EV_NONE) + np.int64(ev2 != EV_NONE) + np.int64(ev3 != EV_NONE)
-                            ev_cell[i] += e
-                            n_ev += e
-            x[...] = xn
-            w[...] = wn
-            ev_step[k] = n_ev
+                            for t in range(n):
+                                acc[t] += word(c0[t]) * out(x0[t])
+                            j += 1
+                    for j in range(j_end, pl_start[p + 1]):
+                        o = k0 + P + 1 + pl_off[j]
+                        xq = x[pl_q[j], o:o + n]
+                        cv = pl_value[j]
+                        for t in range(n):
+                            acc[t] += cv * out(xq[t])
+                    for t in range(load_k.size):           # input words of the loaded cells
+                        kk = load_k[t] - k0
+                        if kk >= 0 and kk < n:
+                            acc[kk] += word(load_coef[t] * load_words[k, t, p])
+                    o = k0 + P + 1
+                    xp = x[p, o:o + n]
+                    xnp = xn[p, o:o + n]
+                    wp = w[p, o:o + n]
+                    wnp = wn[p, o:o + n]
+                    scp = self_plane[p, k0:k0 + n] if has_self_plane else self_plane[p, 0:1]
+                    # every cell of the block is updated without a per-cell branch (vectorises);
+                    # fixed cells and halo columns get their words back afterwards, and the event
+                    # counts (usually none) are booked per live cell only when the block has any
+                    flagged = 0
+                    for t in range(n):
+                        nx, nw, e = cell(acc[t], xp[t], wp[t], scp[t] if has_self_plane else self_const)
+                        xnp[t] = nx
+                        if kind < 2:
+                            wnp[t] = nw
+                        eb[t] = e
+                        flagged += e
+                    for f in range(still_start[b], still_start[b + 1]):
+                        t = still_k[f] - k0
+                        xnp[t] = xp[t]
+                        if kind < 2:
+                            wnp[t] = wp[t]
+                    if flagged:
+                        lm = live_mask[k0:k0 + n]
+                        evb = ev_flat[k0:k0 + n]
+                        for t in range(n):
+                            e = eb[t] & lm[t]
+                            evb[t] += e
+                            blk_ev += e
+                ev_blk[b] = blk_ev
+            _fill_halo(xn.reshape(shape), rrule, crule)
+            ev_step[k] = ev_blk.sum()
         return steps
 
     return run
+
+
+def _narrowest(words: np.ndarray) -> np.dtype:
+    """Narrowest signed integer dtype holding every word (the coefficient stream is the step's traffic)."""
+    m = int(np.abs(words).max()) if words.size else 0
+    for dt in (np.int8, np.int16, np.int32):
+        if m <= np.iinfo(dt).max:
+            return np.dtype(dt)
+    return np.dtype(np.int64)
 
 
 class StencilModel:
@@ -148,6 +222,8 @@ class StencilModel:
 
     ``StencilModel.applicable(prog)`` says whether the program's tap table follows per-axis
     boundary rules (every shipped grid net and card does); otherwise use ``FixedModel``.
+    Attributes a reader may want: ``f64`` (which back end runs), ``planes`` (the streamed
+    coefficient planes), ``pl_scalar`` (which taps are registers).
     """
 
     def __init__(self, prog: Program):
@@ -156,9 +232,12 @@ class StencilModel:
             raise ValueError("stencil model: the program is not a grid with per-axis boundary rules; use FixedModel")
         self.prog = prog
         f = prog.formats
-        self.rows, self.cols = prog.grid
+        R, C = self.rows, self.cols = prog.grid
         self.rrule, self.crule = _RULE[bnd["rows"]], _RULE[bnd["cols"]]
         L = prog.n_layers
+        P = self.pitch = C + 2
+        self.shape = (L, R + 2, P)
+        M = R * P - 2
         present = prog.nbr >= 0
         pl = []
         for p in range(L):
@@ -169,46 +248,91 @@ class StencilModel:
                         continue          # zero for every cell: no plane, no multiply
                     vals = col[present[:, s]]
                     scalar = bool(vals.size) and bool((vals == vals[0]).all())
-                    pl.append((p, q, s // 3 - 1, s % 3 - 1, scalar, int(vals[0]) if scalar else 0, col))
-        dt = storage_dtype(f.coef)
-        self.pl_p = np.array([t[0] for t in pl], np.int64)          # planes are ordered by p
+                    pl.append((p, scalar, q, (s // 3 - 1) * P + s % 3 - 1, int(vals[0]) if scalar else 0, col))
+        pl.sort(key=lambda t: (t[0], t[1]))                   # by layer; streamed planes first
+        self.pl_p = np.array([t[0] for t in pl], np.int64)
+        self.pl_scalar = np.array([t[1] for t in pl], np.bool_)
         self.pl_start = np.searchsorted(self.pl_p, np.arange(L + 1)).astype(np.int64)
-        self.pl_q = np.array([t[1] for t in pl], np.int64)
-        self.pl_dr = np.array([t[2] for t in pl], np.int64)
-        self.pl_dc = np.array([t[3] for t in pl], np.int64)
-        self.pl_scalar = np.array([t[4] for t in pl], np.bool_)
-        self.pl_value = np.array([t[5] for t in pl], np.int64)
-        # (rows, planes, cols): one row of every plane is contiguous, streamed in order
-        self.planes = np.zeros((self.rows, max(len(pl), 1), self.cols), dt)
+        self.pl_streamed = np.array([int((~self.pl_scalar[self.pl_p == p]).sum()) for p in range(L)], np.int64)
+        self.pl_q = np.array([t[2] for t in pl], np.int64)
+        self.pl_off = np.array([t[3] for t in pl], np.int64)
+        self.f64, acc_max = self._bounds(pl)
+        word = np.float64 if self.f64 else np.int64
+        self.pl_value = np.array([t[4] for t in pl], np.int64).astype(word)
+        # the streamed planes, in the narrowest dtype that holds their words exactly: float32 (one
+        # conversion instruction) for up to 24-bit words on the float64 path, else an integer dtype
+        streamed = [t[5] for t in pl if not t[1]]
+        words = np.concatenate(streamed) if streamed else np.zeros(0, np.int64)
+        dt = np.dtype(np.float32) if self.f64 and np.abs(words).max(initial=0) < 2 ** 24 else _narrowest(words)
+        self.planes = np.zeros((max(len(pl), 1), M), dt)      # rows of scalar taps stay unused
         for j, t in enumerate(pl):
-            if not t[4]:
-                self.planes[:, j, :] = t[6].reshape(self.rows, self.cols)
-        # words kept in their storage dtype (memory traffic of the chip's word size)
-        self.state_dtype = np.dtype(np.int64) if prog.kind == "first_order" else storage_dtype(f.state)
-        self.vel_dtype = storage_dtype(f.vel)
+            if not t[1]:
+                self.planes[j] = self._flat(t[5].reshape(R, C))
         sc = prog.self_coef
-        self.self_const = np.int64(sc.flat[0]) if (sc == sc.flat[0]).all() else _NO_CONST
-        self.self_coef = sc.astype(storage_dtype(f.coef))
-        self.input_coef = prog.input_coef.astype(storage_dtype(f.coef))
-        self.has_bias = bool(prog.bias.any())
+        has_self_plane = not bool((sc == sc.flat[0]).all())
+        self.self_const = word(sc.flat[0])
+        self.self_plane = np.stack([self._flat(sc[p].reshape(R, C)) for p in range(L)]).astype(word) \
+            if has_self_plane else np.zeros((L, 1), word)
+        has_bias = bool(prog.bias.any())
+        self.bias = np.stack([self._flat(prog.bias[p].reshape(R, C)) for p in range(L)]).astype(word) \
+            if has_bias else np.zeros((L, 1), word)
+        live = self._flat((~prog.fixed).reshape(R, C))
+        self.live_mask = np.where(live, -1, 0).astype(np.int64)    # all ones for a live cell, 0 fixed or halo
+        # cells whose words a step leaves alone (fixed cells, halo columns), by block
+        self.still_k = np.flatnonzero(~live).astype(np.int64)
+        self.still_start = np.searchsorted(self.still_k, np.arange(0, M + BLOCK, BLOCK)).astype(np.int64)
         out = f.state if prog.kind == "first_order" else f.vel
-        self.d = f.acc.frac_bits - out.frac_bits
-        self.dv = f.vel.frac_bits - f.state.frac_bits
-        self.sh_u = f.acc.frac_bits - f.coef.frac_bits - f.state.frac_bits
-        self.sh_w = f.acc.frac_bits - f.coef.frac_bits - f.vel.frac_bits
-        self.one = 1 << f.state.frac_bits
-        # float64 accumulation is exact while |sum of taps| < 2**53: products of a coefficient word
-        # and a state word, times the number of planes of a layer
-        per_layer = int(np.bincount(self.pl_p, minlength=L).max()) if len(pl) else 0
-        bound = (per_layer + 1) * 2.0 ** (f.coef.word_bits - 1 + f.state.word_bits - 1)
-        self.exact_float = bound < 2.0 ** 53
-        consts = (self.sh_u, self.sh_w, self.d, self.dv, f.state.min_raw, f.state.max_raw, f.state.word_bits,
-                  f.vel.min_raw, f.vel.max_raw, f.vel.word_bits, f.acc.min_raw, f.acc.max_raw, f.acc.word_bits,
-                  self.one)
+        consts = (1 << self.sh_u, 1 << self.sh_w, f.acc.frac_bits - out.frac_bits, f.vel.frac_bits - f.state.frac_bits,
+                  f.state.min_raw, f.state.max_raw, f.state.word_bits, f.vel.min_raw, f.vel.max_raw, f.vel.word_bits,
+                  f.acc.min_raw, f.acc.max_raw, f.acc.word_bits, 1 << f.state.frac_bits)
+        self.layout = (has_self_plane, has_bias, acc_max > f.acc.max_raw)
         self._run = _kernel(_KINDS[prog.integrator], rounding_code(f.rounding), overflow_code(f.overflow),
-                            overflow_code(f.acc_overflow), self.exact_float, consts,
+                            overflow_code(f.acc_overflow), self.f64, consts, self.layout,
                             prog.n_cells >= PARALLEL_CELLS)
-        self.src = np.zeros((L, self.rows + 2, self.cols + 2), np.float64 if self.exact_float else np.int64)
+
+    @property
+    def sh_u(self) -> int:
+        """Left shift aligning coef x state products to the accumulator's fractional bits."""
+        f = self.prog.formats
+        return f.acc.frac_bits - f.coef.frac_bits - f.state.frac_bits
+
+    @property
+    def sh_w(self) -> int:
+        """Left shift aligning coef x velocity products to the accumulator's fractional bits."""
+        f = self.prog.formats
+        return f.acc.frac_bits - f.coef.frac_bits - f.vel.frac_bits
+
+    def _flat(self, a: np.ndarray) -> np.ndarray:
+        """(R, C) per-cell values -> the compute range of the padded flat layout (halo entries 0)."""
+        R, C, P = self.rows, self.cols, self.pitch
+        out = np.zeros((R, P), a.dtype)
+        out[:, 1:C + 1] = a
+        return out.ravel()[1:R * P - 1]    # compute index 0 is padded flat index P + 1 (row 1, col 1)
+
+    def _bounds(self, pl: list) -> tuple[bool, float]:
+        """(float64 path exact, largest |accumulator| any step can produce) from the program's words.
+
+        The float64 path needs every raw word and partial sum below 2**52 in magnitude; the bound
+        is the sum over a layer's taps of max |coefficient| x max |source word|, plus bias, input
+        and self terms, aligned to the accumulator (and any left shift of a later cast).
+        """
+        p, f = self.prog, self.prog.formats
+        s_max = float(2 ** (f.state.word_bits - 1))                 # |state word| and |input word|
+        w_max = float(2 ** (f.vel.word_bits - 1))
+        taps = np.zeros(p.n_layers)
+        for t in pl:
+            taps[t[0]] += float(np.abs(t[5]).max()) * s_max
+        taps += float(np.abs(p.bias).max(initial=0)) + float(np.abs(p.input_coef).max(initial=0)) * s_max
+        sc = float(np.abs(p.self_coef).max(initial=0))
+        if p.kind == "first_order":
+            acc = float(((taps + sc * s_max) * 2.0 ** self.sh_u).max())
+        else:
+            acc = float((taps * 2.0 ** self.sh_u + sc * w_max * 2.0 ** self.sh_w).max())
+        out = f.state if p.kind == "first_order" else f.vel
+        d = f.acc.frac_bits - out.frac_bits
+        dv = f.vel.frac_bits - f.state.frac_bits
+        worst = max(acc * 2.0 ** max(0, -d), w_max * 2.0 ** max(0, -dv))   # left shifts too
+        return max(f.state.word_bits, f.vel.word_bits) <= 52 and worst < EXACT_F64, acc
 
     @staticmethod
     def applicable(prog: Program) -> bool:
@@ -216,10 +340,10 @@ class StencilModel:
         return prog.grid is not None and grid_boundary(prog.nbr, prog.grid) is not None
 
     def initial(self, x0: np.ndarray | None = None, w0: np.ndarray | None = None) -> FixedState:
-        """State words (L, rows, cols) in their storage dtypes, at rest or from raw words."""
+        """State words (L, rows, cols) int64, at rest or from raw words."""
         shape = (self.prog.n_layers, self.rows, self.cols)
-        x = np.zeros(shape, self.state_dtype) if x0 is None else np.array(x0).astype(self.state_dtype).reshape(shape)
-        w = np.zeros(shape, self.vel_dtype) if w0 is None else np.array(w0).astype(self.vel_dtype).reshape(shape)
+        x = np.zeros(shape, np.int64) if x0 is None else np.array(x0).astype(np.int64).reshape(shape)
+        w = np.zeros(shape, np.int64) if w0 is None else np.array(w0).astype(np.int64).reshape(shape)
         return FixedState(x, w, 0, np.zeros(self.prog.n_cells, np.int64), [])
 
     def force_words(self, forces: np.ndarray) -> np.ndarray:
@@ -230,13 +354,38 @@ class StencilModel:
 
     def advance(self, state: FixedState, steps: int, load_cells: np.ndarray | None = None,
                 load_words: np.ndarray | None = None) -> None:
-        """Run ``steps`` steps in place (load_words (steps, n_loads, L) raw force words)."""
-        p, L = self.prog, self.prog.n_layers
+        """Run ``steps`` steps in place (load_words (steps, n_loads, L) raw input words).
+
+        As in ``FixedModel``, a cell listed twice takes its last input word.
+        """
+        p, f, L = self.prog, self.prog.formats, self.prog.n_layers
+        R, C, P = self.rows, self.cols, self.pitch
+        word = np.float64 if self.f64 else np.int64
         lc = np.zeros(0, np.int64) if load_cells is None else np.asarray(load_cells, np.int64)
         lw = np.zeros((steps, lc.size, L), np.int64) if load_words is None else np.asarray(load_words, np.int64)
+        if lc.size:
+            last = lc.size - 1 - np.unique(lc[::-1], return_index=True)[1]     # last occurrence of each cell
+            lc, lw = lc[last], lw[:, last]
+            if np.abs(lw).max(initial=0) > 2 ** (f.state.word_bits - 1):
+                raise ValueError(f"stencil model: input words exceed the state format {f.state}; "
+                                 "quantize forces with force_words")
+        load_k = (lc // C + 1) * P + lc % C + 1 - (P + 1)
+        load_coef = p.input_coef[lc].astype(np.int64) if p.kind == "second_order" else np.zeros(lc.size, np.int64)
+        xs = np.zeros((2,) + self.shape, word)
+        xs[0, :, 1:R + 1, 1:C + 1] = state.x.reshape(L, R, C)
+        _fill_halo(xs[0], self.rrule, self.crule)
+        ws = np.zeros((2,) + self.shape, word)
+        ws[0, :, 1:R + 1, 1:C + 1] = state.w.reshape(L, R, C)
         ev = np.zeros(steps, np.int64)
-        self._run(steps, self.pl_start, self.pl_q, self.pl_dr, self.pl_dc, self.pl_scalar, self.pl_value, self.planes,
-                  self.self_coef, self.self_const, self.input_coef, p.bias, self.has_bias, p.fixed, state.x, state.w,
-                  self.src, lc, lw, self.rrule, self.crule, ev, state.events_per_cell)
+        ev_flat = np.zeros(R * P - 2, np.int64)
+        self._run(steps, self.shape, self.pl_start, self.pl_streamed, self.pl_q, self.pl_off, self.pl_value,
+                  self.planes, self.self_plane, self.self_const, self.bias, self.live_mask, self.still_k,
+                  self.still_start, xs.reshape(2, L, -1), ws.reshape(2, L, -1), load_k, load_coef, lw, self.rrule,
+                  self.crule, ev, ev_flat)
+        state.x[...] = xs[steps & 1, :, 1:R + 1, 1:C + 1].reshape(state.x.shape)
+        if p.kind == "second_order":      # first-order cells have no w: kept as given
+            state.w[...] = ws[steps & 1, :, 1:R + 1, 1:C + 1].reshape(state.w.shape)
+        pad = np.zeros(P + 1, np.int64)
+        state.events_per_cell += np.concatenate([pad, ev_flat, pad]).reshape(R + 2, P)[1:R + 1, 1:C + 1].ravel()
         state.steps += steps
         state.events_per_step.extend(ev.tolist())

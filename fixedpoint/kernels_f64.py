@@ -1,0 +1,70 @@
+"""Float64 twins of ``fixedpoint.kernels``: the same word arithmetic on raw words held in float64.
+
+A float64 holds every integer below 2**53 exactly, and scaling by a power of two is exact, so while
+every raw word and intermediate sum stays below 2**52 in magnitude these functions return exactly
+the words and events of ``cast_word`` / ``fit_word`` (tested against them for every mode). Callers
+check the bound before choosing this path (``exact_f64_bound``). The point is speed: AVX2 has
+vector float64 floor/min/max/FMA but no 64-bit integer multiply, min/max or arithmetic shift, so
+loops over float64 words vectorise where the int64 ones do not.
+
+Conventions as in ``fixedpoint.kernels``: modes are integer codes frozen in by the caller, ``lo``
+and ``hi`` are the raw range of the destination word (as floats), events are 0 none, 1 saturated,
+2 wrapped.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from fixedpoint.modes import (
+    EV_NONE, EV_SATURATED, EV_WRAPPED, FLOOR, HALF_AWAY, HALF_DOWN, HALF_UP, HALF_ZERO,
+    SATURATE_SYM, TOWARD_ZERO, WRAP,
+)
+
+#: magnitude below which every raw word and intermediate sum must stay for exact float64 words
+EXACT_F64 = float(2 ** 52)
+
+
+@njit(cache=True)
+def round_scaled(t, neg, rmode):
+    """Round ``t = raw / 2**d`` (exact; raw < 2**52) to an integer by mode; ``neg``: raw < 0."""
+    if rmode == FLOOR:
+        return np.floor(t)
+    if rmode == TOWARD_ZERO:
+        return np.trunc(t)
+    up = np.floor(t + 0.5)               # nearest, ties up (t + 0.5 is exact below 2**52)
+    down = np.ceil(t - 0.5)              # nearest, ties down
+    if rmode == HALF_UP:
+        return up
+    if rmode == HALF_DOWN:
+        return down
+    if rmode == HALF_ZERO:
+        return up if neg else down
+    if rmode == HALF_AWAY:
+        return down if neg else up
+    return np.rint(t)                    # HALF_EVEN: IEEE round-to-nearest-even
+
+
+@njit(cache=True)
+def fit_f64(v, lo, hi, wbits, omode):
+    """Fit float64 word ``v`` into [lo, hi] (``wbits``-bit word); returns (word, event)."""
+    if omode == SATURATE_SYM and lo < 0:
+        lo = -hi
+    if omode == WRAP:
+        if v > hi or v < lo:
+            m = 2.0 ** wbits
+            if lo < 0:
+                half = 2.0 ** (wbits - 1)
+                return v - m * np.floor((v + half) / m), EV_WRAPPED
+            return v - m * np.floor(v / m), EV_WRAPPED
+        return v, EV_NONE
+    c = min(max(v, lo), hi)
+    return c, EV_SATURATED if c != v else EV_NONE
+
+
+@njit(cache=True)
+def cast_f64(raw, d, lo, hi, wbits, rmode, omode):
+    """Drop ``d`` fractional bits of float64 word ``raw`` (any sign of d) with rounding, then fit."""
+    if d > 0:
+        return fit_f64(round_scaled(raw * 2.0 ** -d, raw < 0, rmode), lo, hi, wbits, omode)
+    return fit_f64(raw * 2.0 ** -d, lo, hi, wbits, omode)
