@@ -2,61 +2,72 @@
 
 Three sizes: the 400-point Fig. 3 scene, a 128 x 128 x 3 ellipsoid net (space-variant, 63 tap
 planes) and a 512 x 512 image template (EDGE, space-invariant). Our step is the bit-exact stencil
-model (single thread); the baseline is the same folded step in float64 with scipy.sparse (CSR
-SpMV plus vector updates). The machine's limits are measured in the same run: streaming memory
-bandwidth (numba copy of 64 MB) and the multiply-accumulate rate of int64 words in cache (numba
-axpy); the fraction of the limit is the roofline time max(bytes / bandwidth, MACs / MAC rate)
-over the measured step time.
+model (rows split over the machine's cores from 4096 cells up, serial below); the baseline is the
+same folded step in float64 with scipy.sparse (CSR SpMV plus vector updates).
+
+The machine's limits are measured in the same run, with as many threads as our step uses:
+streaming bandwidth (a numba copy over buffers as large as the step's working set, so data that
+fits a cache is timed at that cache's speed; a 64 MB copy is reported beside it for DRAM) and the
+multiply-accumulate peak (float64 DGEMM through numpy's BLAS, 512 x 512, which runs close to the
+FMA units' peak). The fraction of the limit is the roofline time max(bytes / bandwidth, MACs /
+peak) over the measured step time.
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 import scipy.sparse as sp
-from numba import njit
+from numba import njit, prange
 
 from bench.common import Results, median_time
 
 NAME = "array"
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _copy(a, b):
-    for i in range(a.size):
+    for i in prange(a.size):
         b[i] = a[i]
 
 
-@njit(cache=True)
-def _axpy(a, b, out, reps):
-    for _ in range(reps):
-        for i in range(a.size):
-            out[i] += a[i] * b[i]
-
-
-def machine_limits(quick: bool) -> tuple[float, float]:
-    """(bytes/s streaming copy, int64 MAC/s in cache), single thread."""
-    n = (1 << 21) if quick else (1 << 23)
-    a = np.ones(n, np.int64)
+def bandwidth(nbytes: int, threads: int) -> float:
+    """Streaming copy rate (bytes read + written per s) over a working set of ``nbytes``."""
+    n = max(nbytes // 16, 1024)                   # two float64 buffers of n words
+    a = np.ones(n)
     b = np.empty_like(a)
-    t = median_time(lambda: _copy(a, b), repeat=5)
-    bw = 2 * a.nbytes / t
-    x = np.ones(2048, np.int64)
-    y = np.ones(2048, np.int64)
-    o = np.zeros(2048, np.int64)
-    reps = 2000
-    t = median_time(lambda: _axpy(x, y, o, reps), repeat=5)
-    return bw, x.size * reps / t
+    old = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        t = median_time(lambda: _copy(a, b), repeat=7, min_time=0.01)
+    finally:
+        numba.set_num_threads(old)
+    return 2 * a.nbytes / t
+
+
+def mac_peak(quick: bool) -> float:
+    """Float64 multiply-accumulates per second of a 512 x 512 DGEMM (numpy's BLAS, all cores)."""
+    n = 256 if quick else 512
+    a = np.random.default_rng(0).standard_normal((n, n))
+    b = a.T.copy()
+    c = np.empty_like(a)
+    t = median_time(lambda: np.matmul(a, b, out=c), repeat=7, min_time=0.02)
+    return n ** 3 / t
 
 
 def _deformation_case(rows: int, cols: int):
+    """An ellipsoid net hung from its top rings, programmed at half its stable step (as ``cnnchip
+    run`` would accept it: a step above the stability bound saturates taps and is refused)."""
     from cnn_array.chips import load_chip
+    from cnn_array.stability import omega_max, stable_step
     from templates.material import Material
     from templates.nets import ellipsoid
     from templates.program import program
     from templates.template import assemble
     net = ellipsoid(rows, cols)
-    t = assemble(net, Material(E=1e4, nu=0.3, thickness=2e-3, areal_density=2.0, damping=40.0), "navier",
-                 fixed=range(2 * cols))
-    return t, program(t, load_chip("falcon-fpga").formats, 2e-5, u_max=1e-2, f_max=1.0)
+    mat = Material(E=1e4, nu=0.3, thickness=2e-3, areal_density=2.0, damping=40.0)
+    t = assemble(net, mat, "navier", fixed=range(2 * cols))
+    h = 0.5 * stable_step(omega_max(t), mat.damping, "symplectic_euler")
+    return t, program(t, load_chip("falcon-fpga").formats, h, u_max=1e-2, f_max=1.0)
 
 
 def _scipy_step(prog, t=None):
@@ -92,9 +103,10 @@ def run(quick: bool = False) -> Results:
     from fixedpoint import quantize
     from templates.program import program_card
     res = Results(NAME)
-    bw, mac = machine_limits(quick)
-    res.add("limit.bandwidth_Bps", bw, "B/s", "streaming copy, 1 thread")
-    res.add("limit.mac_per_s", mac, "MAC/s", "int64 axpy in cache, 1 thread")
+    cores = numba.get_num_threads()
+    peak = mac_peak(quick)
+    res.add("limit.mac_per_s", peak, "MAC/s", f"float64 DGEMM, {cores} threads")
+    res.add("limit.dram_bandwidth_Bps", bandwidth(64 << 20, cores), "B/s", f"64 MB copy, {cores} threads")
     sc = load_scene("fig3-ellipsoid")
     cases = [("400", make_program(build_template(sc), sc))]
     cases.append(("128x128x3", _deformation_case(48, 48)[1] if quick else _deformation_case(128, 128)[1]))
@@ -105,16 +117,19 @@ def run(quick: bool = False) -> Results:
         x0 = quantize(img.ravel(), prog.formats.state) if prog.kind == "first_order" else None
         st = m.initial(x0)
         steps = 20 if prog.n_cells > 10000 else 500
-        t_ours = median_time(lambda: m.advance(st, steps), repeat=5) / steps
+        t_ours = median_time(lambda: m.advance(st, steps), repeat=7) / steps
         step, nnz = _scipy_step(prog)
         t_sp = median_time(step, repeat=7, min_time=0.02)
-        macs = int((prog.coef != 0).sum()) + int((~prog.fixed).sum()) * prog.n_layers
-        coef_bytes = m.planes.nbytes if not m.pl_scalar.all() else 0
-        state_bytes = prog.n_cells * prog.n_layers * 8 * 4          # x, w read + written
-        roof = max((coef_bytes + state_bytes) / bw, macs / mac)
-        res.add(f"step_s.{key}", t_ours, "s", f"fixed point, {prog.n_cells} cells x {prog.n_layers} layers")
+        threads = cores if m.parallel else 1
+        traffic = m.bytes_per_step()
+        bw = bandwidth(traffic, threads)
+        roof = max(traffic / bw, m.macs_per_step() / (peak * threads / cores))
+        res.add(f"step_s.{key}", t_ours, "s", f"fixed point, {prog.n_cells} cells x {prog.n_layers} layers, "
+                f"{threads} thread(s)")
         res.add(f"scipy_sparse_step_s.{key}", t_sp, "s", f"float64 CSR, {nnz} nnz")
         res.add(f"speedup_vs_scipy_sparse.{key}", t_sp / t_ours, "x", "target >= 5")
+        res.add(f"bytes_per_step.{key}", traffic, "B", f"planes {m.planes.dtype}, state float64")
+        res.add(f"bandwidth_Bps.{key}", bw, "B/s", f"copy over the same working set, {threads} thread(s)")
         res.add(f"fraction_of_limit.{key}", roof / t_ours, "", "roofline time / step time (target >= 0.3 at 128x128x3)")
         res.add(f"cell_updates_per_s.{key}", prog.n_cells * prog.n_layers / t_ours, "1/s")
     return res

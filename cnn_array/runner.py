@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 
 from cnn_array.chips import load_chip
-from cnn_array.models.fixed import FixedModel
+from cnn_array.models.stencil import fixed_model
 from cnn_array.models.float_discrete import FloatModel
 from cnn_array.provenance import versions
 from cnn_array.scene import Scene, scene_summary
@@ -121,7 +121,7 @@ def _run_deformation(sc: Scene, model: str, force_unstable: bool, progress: bool
     total = int(round(sc.duration / sc.dt)) if sc.duration is not None else int(round(sc.max_duration / sc.dt))
     every = max(1, total // 200) if trace_cells.size else 0
     if model == "fixed":
-        fm = FixedModel(prog)
+        fm = fixed_model(prog)
         st = fm.initial()
     else:
         fl = FloatModel(prog)
@@ -194,7 +194,7 @@ def _run_image(sc: Scene, model: str) -> RunResult:
         x, sat = xs.reshape(sc.image.shape), 0
     else:
         from fixedpoint import quantize
-        fm = FixedModel(prog)
+        fm = fixed_model(prog)
         st = fm.initial(quantize(x0.ravel(), chip.formats.state))
         fm.advance(st, steps)
         x, sat = to_float(st.x, chip.formats.state).reshape(sc.image.shape), int(st.events_per_cell.sum())

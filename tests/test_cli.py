@@ -67,6 +67,17 @@ def test_bench_quick_json(tmp_path):
     assert d["fixedpoint.speedup_vs_numpy"] > 0 and "versions" in d
 
 
+def test_bench_array_quick_reports_its_keys(tmp_path):
+    out = tmp_path / "a.json"
+    assert main(["bench", "array", "--quick", "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    for case in ("400", "128x128x3", "512x512"):
+        for key in ("speedup_vs_scipy_sparse", "fraction_of_limit", "bytes_per_step", "bandwidth_Bps"):
+            v = d[f"array.{key}.{case}"]
+            assert np.isfinite(v) and v > 0, (key, case, v)
+    assert d["array.limit.mac_per_s"] > 1e8
+
+
 def test_cycle_model_run_with_vcd(tmp_path):
     vcd = tmp_path / "w.vcd"
     assert main(["run", "plane-patch", "--model", "cycle", "--vcd", str(vcd), "--out", str(tmp_path / "o")]) == 0

@@ -21,9 +21,10 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
+import numba
 from numba import njit, prange
 
-from cnn_array.models.fixed import _KINDS, KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, FixedState
+from cnn_array.models.fixed import _KINDS, KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, FixedModel, FixedState
 from fixedpoint import quantize
 from fixedpoint.kernels import cast_word, fit_word
 from fixedpoint.kernels_f64 import EXACT_F64, cast_f64, fit_f64
@@ -32,7 +33,7 @@ from templates.program import Program, grid_boundary
 
 _RULE = {"open": 0, "wrap": 1, "replicate": 2}
 PARALLEL_CELLS = 4096               # nets at least this large split blocks over the machine's cores
-BLOCK = 1024                        # flat words per block: the accumulator block stays in L1
+BLOCK = 1024                        # about this many flat words per block: its accumulators stay in L1
 
 
 @njit(cache=True)
@@ -109,17 +110,39 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
     @njit(cache=True, inline="always")
     def out(v):
         """The word a neighbour sees: the output y = f(x) of a Chua-Yang cell, else the state."""
+        v = word(v)
         return min(max(v, -one), one) if kind == KIND_CHUA_YANG else v
 
+    @njit(cache=True, inline="always")
+    def stream(acc, planes, pl_row, pl_q, pl_off, j, j_end, x, k0, n, P):
+        """acc += the tap planes j .. j_end - 1 (rows pl_row of ``planes``) times their sources."""
+        o = k0 + P + 1
+        while j < j_end:
+            c0 = planes[pl_row[j], k0:k0 + n]
+            x0 = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
+            if j + 3 <= j_end:
+                c1 = planes[pl_row[j + 1], k0:k0 + n]
+                x1 = x[pl_q[j + 1], o + pl_off[j + 1]:o + pl_off[j + 1] + n]
+                c2 = planes[pl_row[j + 2], k0:k0 + n]
+                x2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
+                for t in range(n):
+                    acc[t] += word(c0[t]) * out(x0[t]) + word(c1[t]) * out(x1[t]) + word(c2[t]) * out(x2[t])
+                j += 3
+            else:
+                for t in range(n):
+                    acc[t] += word(c0[t]) * out(x0[t])
+                j += 1
+
     @njit(cache=True, parallel=parallel)
-    def run(steps, shape, pl_start, pl_streamed, pl_q, pl_off, pl_value, planes, self_plane, self_const, bias,
-            live_mask, still_k, still_start, xs, ws, load_k, load_coef, load_words, rrule, crule, ev_step, ev_flat):
+    def run(steps, shape, blk, pl_start, pl_streamed, pl_row, pl_q, pl_off, pl_value, planes, bn_dst, bn_q, bn_off,
+            bn_row, self_plane, self_const, bias, live_mask, still_k, still_start, xs, ws, load_k, load_coef,
+            load_words, rrule, crule, ev_step, ev_flat, trace_every, trace_k, trace_u, trace_w):
         # numba's on-disk cache keys a closure on its cell values but not on decorator flags: the
         # reference makes ``parallel`` a cell, so the serial and parallel variants do not collide
         parallel  # noqa: B018
         L, R2, P = shape
         M = (R2 - 2) * P - 2            # compute range: flat indices P + 1 .. P + M
-        nb = (M + BLOCK - 1) // BLOCK
+        nb = (M + blk - 1) // blk
         ev_blk = np.zeros(nb, np.int64)                 # events per block of a step
         for k in range(steps):
             cur = k & 1
@@ -130,48 +153,57 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
             for b in prange(nb):
                 # every inner loop runs over 1-D views with a range() index: numba then drops its
                 # negative-index checks and the loops vectorise (4x faster than 2-D indexing)
-                k0 = b * BLOCK
-                n = min(BLOCK, M - k0)
-                acc = np.empty(n, dtype=word)
+                k0 = b * blk
+                n = min(blk, M - k0)
+                o = k0 + P + 1
+                acc = np.empty((L, n), dtype=word)
                 eb = np.empty(n, dtype=np.int64)      # events of each cell of the block, this layer
                 blk_ev = 0
                 for p in range(L):
                     if has_bias:
-                        acc[:] = bias[p, k0:k0 + n]
+                        acc[p, :] = bias[p, k0:k0 + n]
                     else:
-                        acc[:] = 0
-                    # streamed planes three at a time (one pass over acc per three taps), then the
-                    # space-invariant taps (registers)
-                    j = pl_start[p]
-                    j_end = j + pl_streamed[p]
-                    while j < j_end:
-                        o = k0 + P + 1
-                        c0 = planes[j, k0:k0 + n]
-                        x0 = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
-                        if j + 3 <= j_end:
-                            c1 = planes[j + 1, k0:k0 + n]
-                            x1 = x[pl_q[j + 1], o + pl_off[j + 1]:o + pl_off[j + 1] + n]
-                            c2 = planes[j + 2, k0:k0 + n]
-                            x2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
-                            for t in range(n):
-                                acc[t] += (word(c0[t]) * out(x0[t]) + word(c1[t]) * out(x1[t])
-                                           + word(c2[t]) * out(x2[t]))
-                            j += 3
-                        else:
-                            for t in range(n):
-                                acc[t] += word(c0[t]) * out(x0[t])
-                            j += 1
+                        acc[p, :] = 0
+                # bundles: 3 source words (layer, offset) feed 3 destination layers, 9 planes in
+                # one pass: each source word is loaded once for three taps and each accumulator
+                # once for three, which is what bounds this loop (load ports, not multipliers)
+                for u in range(bn_dst.shape[0]):
+                    a0 = acc[bn_dst[u, 0]]
+                    a1 = acc[bn_dst[u, 1]]
+                    a2 = acc[bn_dst[u, 2]]
+                    x0 = x[bn_q[u, 0], o + bn_off[u, 0]:o + bn_off[u, 0] + n]
+                    x1 = x[bn_q[u, 1], o + bn_off[u, 1]:o + bn_off[u, 1] + n]
+                    x2 = x[bn_q[u, 2], o + bn_off[u, 2]:o + bn_off[u, 2] + n]
+                    c00 = planes[bn_row[u, 0, 0], k0:k0 + n]
+                    c01 = planes[bn_row[u, 0, 1], k0:k0 + n]
+                    c02 = planes[bn_row[u, 0, 2], k0:k0 + n]
+                    c10 = planes[bn_row[u, 1, 0], k0:k0 + n]
+                    c11 = planes[bn_row[u, 1, 1], k0:k0 + n]
+                    c12 = planes[bn_row[u, 1, 2], k0:k0 + n]
+                    c20 = planes[bn_row[u, 2, 0], k0:k0 + n]
+                    c21 = planes[bn_row[u, 2, 1], k0:k0 + n]
+                    c22 = planes[bn_row[u, 2, 2], k0:k0 + n]
+                    for t in range(n):
+                        y0 = out(x0[t])
+                        y1 = out(x1[t])
+                        y2 = out(x2[t])
+                        a0[t] += word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
+                        a1[t] += word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
+                        a2[t] += word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
+                for p in range(L):
+                    ap = acc[p]
+                    # the other streamed planes three at a time, then space-invariant taps (registers)
+                    j_end = pl_start[p] + pl_streamed[p]
+                    stream(ap, planes, pl_row, pl_q, pl_off, pl_start[p], j_end, x, k0, n, P)
                     for j in range(j_end, pl_start[p + 1]):
-                        o = k0 + P + 1 + pl_off[j]
-                        xq = x[pl_q[j], o:o + n]
+                        xq = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
                         cv = pl_value[j]
                         for t in range(n):
-                            acc[t] += cv * out(xq[t])
+                            ap[t] += cv * out(xq[t])
                     for t in range(load_k.size):           # input words of the loaded cells
                         kk = load_k[t] - k0
                         if kk >= 0 and kk < n:
-                            acc[kk] += word(load_coef[t] * load_words[k, t, p])
-                    o = k0 + P + 1
+                            ap[kk] += word(load_coef[t] * load_words[k, t, p])
                     xp = x[p, o:o + n]
                     xnp = xn[p, o:o + n]
                     wp = w[p, o:o + n]
@@ -182,7 +214,7 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                     # counts (usually none) are booked per live cell only when the block has any
                     flagged = 0
                     for t in range(n):
-                        nx, nw, e = cell(acc[t], xp[t], wp[t], scp[t] if has_self_plane else self_const)
+                        nx, nw, e = cell(ap[t], word(xp[t]), word(wp[t]), scp[t] if has_self_plane else self_const)
                         xnp[t] = nx
                         if kind < 2:
                             wnp[t] = nw
@@ -203,6 +235,14 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                 ev_blk[b] = blk_ev
             _fill_halo(xn.reshape(shape), rrule, crule)
             ev_step[k] = ev_blk.sum()
+            if trace_every > 0 and (k + 1) % trace_every == 0:        # as fixed.record_trace
+                row = (k + 1) // trace_every - 1
+                if row < trace_u.shape[0]:
+                    wt = wn if kind < 2 else ws[0]
+                    for p in range(L):
+                        for t in range(trace_k.size):
+                            trace_u[row, p, t] = np.int64(xn[p, trace_k[t]])
+                            trace_w[row, p, t] = np.int64(wt[p, trace_k[t]])
         return steps
 
     return run
@@ -223,7 +263,8 @@ class StencilModel:
     ``StencilModel.applicable(prog)`` says whether the program's tap table follows per-axis
     boundary rules (every shipped grid net and card does); otherwise use ``FixedModel``.
     Attributes a reader may want: ``f64`` (which back end runs), ``planes`` (the streamed
-    coefficient planes), ``pl_scalar`` (which taps are registers).
+    coefficient planes), ``bn_*`` (bundles of nine planes run in one pass), ``pl_scalar`` (which
+    of the other taps are registers), ``parallel`` (rows split over the cores).
     """
 
     def __init__(self, prog: Program):
@@ -249,25 +290,47 @@ class StencilModel:
                     vals = col[present[:, s]]
                     scalar = bool(vals.size) and bool((vals == vals[0]).all())
                     pl.append((p, scalar, q, (s // 3 - 1) * P + s % 3 - 1, int(vals[0]) if scalar else 0, col))
-        pl.sort(key=lambda t: (t[0], t[1]))                   # by layer; streamed planes first
-        self.pl_p = np.array([t[0] for t in pl], np.int64)
-        self.pl_scalar = np.array([t[1] for t in pl], np.bool_)
-        self.pl_start = np.searchsorted(self.pl_p, np.arange(L + 1)).astype(np.int64)
-        self.pl_streamed = np.array([int((~self.pl_scalar[self.pl_p == p]).sum()) for p in range(L)], np.int64)
-        self.pl_q = np.array([t[2] for t in pl], np.int64)
-        self.pl_off = np.array([t[3] for t in pl], np.int64)
         self.f64, acc_max = self._bounds(pl)
         word = np.float64 if self.f64 else np.int64
-        self.pl_value = np.array([t[4] for t in pl], np.int64).astype(word)
-        # the streamed planes, in the narrowest dtype that holds their words exactly: float32 (one
-        # conversion instruction) for up to 24-bit words on the float64 path, else an integer dtype
-        streamed = [t[5] for t in pl if not t[1]]
-        words = np.concatenate(streamed) if streamed else np.zeros(0, np.int64)
-        dt = np.dtype(np.float32) if self.f64 and np.abs(words).max(initial=0) < 2 ** 24 else _narrowest(words)
-        self.planes = np.zeros((max(len(pl), 1), M), dt)      # rows of scalar taps stay unused
-        for j, t in enumerate(pl):
+        # bundles: three (source layer, offset) groups that each feed the same three destination
+        # layers (every group of a fully coupled 3-layer net); the other planes stream per layer
+        groups: dict[tuple, dict] = {}
+        for t in pl:
             if not t[1]:
-                self.planes[j] = self._flat(t[5].reshape(R, C))
+                groups.setdefault((t[2], t[3]), {})[t[0]] = t
+        by_dst: dict[tuple, list] = {}
+        for key, g in groups.items():
+            if len(g) == 3:
+                by_dst.setdefault(tuple(sorted(g)), []).append(key)
+        bundles = [(dst, keys[i:i + 3]) for dst, keys in by_dst.items() for i in range(0, len(keys) - 2, 3)]
+        in_bundle = {id(groups[k][p]) for dst, keys in bundles for k in keys for p in dst}
+        rest = [t for t in pl if id(t) not in in_bundle]
+        rest.sort(key=lambda t: (t[0], t[1]))                # by layer; streamed planes first
+        # streamed planes, in the narrowest dtype that holds their words exactly: float32 (one
+        # conversion instruction, exact to 24 bits) on the float64 path, else an integer dtype
+        streamed = [groups[k][p] for dst, keys in bundles for p in dst for k in keys] + [t for t in rest if not t[1]]
+        big = max((float(np.abs(t[5]).max()) for t in streamed), default=0.0)
+        dt = np.dtype(np.float32) if self.f64 and big < 2 ** 24 else \
+            _narrowest(np.concatenate([t[5] for t in streamed]) if streamed else np.zeros(0, np.int64))
+        self.planes = np.zeros((max(len(streamed), 1), M), dt)
+        row = {}
+        for r, t in enumerate(streamed):
+            self.planes[r] = self._flat(t[5].reshape(R, C))
+            row[id(t)] = r
+        self.bn_dst = np.array([dst for dst, keys in bundles], np.int64).reshape(-1, 3)
+        self.bn_q = np.array([[k[0] for k in keys] for dst, keys in bundles], np.int64).reshape(-1, 3)
+        self.bn_off = np.array([[k[1] for k in keys] for dst, keys in bundles], np.int64).reshape(-1, 3)
+        self.bn_row = np.array([[[row[id(groups[k][p])] for k in keys] for p in dst] for dst, keys in bundles],
+                               np.int64).reshape(-1, 3, 3)
+        self.pl_p = np.array([t[0] for t in rest], np.int64)
+        self.pl_scalar = np.array([t[1] for t in rest], np.bool_)
+        self.pl_start = np.searchsorted(self.pl_p, np.arange(L + 1)).astype(np.int64)
+        self.pl_streamed = np.array([int((~self.pl_scalar[self.pl_p == p]).sum()) for p in range(L)], np.int64)
+        self.pl_row = np.array([row.get(id(t), -1) for t in rest], np.int64)
+        self.pl_q = np.array([t[2] for t in rest], np.int64)
+        self.pl_off = np.array([t[3] for t in rest], np.int64)
+        self.pl_value = np.array([t[4] for t in rest], np.int64).astype(word)
+        self.n_taps = len(pl)
         sc = prog.self_coef
         has_self_plane = not bool((sc == sc.flat[0]).all())
         self.self_const = word(sc.flat[0])
@@ -276,19 +339,37 @@ class StencilModel:
         has_bias = bool(prog.bias.any())
         self.bias = np.stack([self._flat(prog.bias[p].reshape(R, C)) for p in range(L)]).astype(word) \
             if has_bias else np.zeros((L, 1), word)
+        self.parallel = prog.n_cells >= PARALLEL_CELLS
+        # blocks of about BLOCK words, as many per thread (the rows are split statically)
+        threads = numba.get_num_threads() if self.parallel else 1
+        nb = threads * max(1, round(M / BLOCK / threads))
+        self.block = -(-M // nb)
         live = self._flat((~prog.fixed).reshape(R, C))
         self.live_mask = np.where(live, -1, 0).astype(np.int64)    # all ones for a live cell, 0 fixed or halo
         # cells whose words a step leaves alone (fixed cells, halo columns), by block
         self.still_k = np.flatnonzero(~live).astype(np.int64)
-        self.still_start = np.searchsorted(self.still_k, np.arange(0, M + BLOCK, BLOCK)).astype(np.int64)
+        self.still_start = np.searchsorted(self.still_k, np.arange(0, M + self.block, self.block)).astype(np.int64)
         out = f.state if prog.kind == "first_order" else f.vel
         consts = (1 << self.sh_u, 1 << self.sh_w, f.acc.frac_bits - out.frac_bits, f.vel.frac_bits - f.state.frac_bits,
                   f.state.min_raw, f.state.max_raw, f.state.word_bits, f.vel.min_raw, f.vel.max_raw, f.vel.word_bits,
                   f.acc.min_raw, f.acc.max_raw, f.acc.word_bits, 1 << f.state.frac_bits)
         self.layout = (has_self_plane, has_bias, acc_max > f.acc.max_raw)
         self._run = _kernel(_KINDS[prog.integrator], rounding_code(f.rounding), overflow_code(f.overflow),
-                            overflow_code(f.acc_overflow), self.f64, consts, self.layout,
-                            prog.n_cells >= PARALLEL_CELLS)
+                            overflow_code(f.acc_overflow), self.f64, consts, self.layout, self.parallel)
+
+    def bytes_per_step(self) -> int:
+        """Bytes a step streams: the coefficient planes, per-cell self and bias words, the state
+        read and written (x, and w for second-order cells) in the padded layout."""
+        L, M = self.prog.n_layers, self.planes.shape[1]
+        words = self.planes.itemsize * (9 * len(self.bn_dst) + int(self.pl_streamed.sum())) * M
+        words += (self.self_plane.nbytes if self.layout[0] else 0) + (self.bias.nbytes if self.layout[1] else 0)
+        state = 2 if self.prog.kind == "second_order" else 1
+        return words + 2 * state * L * M * 8
+
+    def macs_per_step(self) -> int:
+        """Multiply-accumulates a step performs: every tap plane over the compute range, plus the
+        self term of each cell."""
+        return (self.n_taps + self.prog.n_layers) * self.planes.shape[1]
 
     @property
     def sh_u(self) -> int:
@@ -340,11 +421,11 @@ class StencilModel:
         return prog.grid is not None and grid_boundary(prog.nbr, prog.grid) is not None
 
     def initial(self, x0: np.ndarray | None = None, w0: np.ndarray | None = None) -> FixedState:
-        """State words (L, rows, cols) int64, at rest or from raw words."""
-        shape = (self.prog.n_layers, self.rows, self.cols)
-        x = np.zeros(shape, np.int64) if x0 is None else np.array(x0).astype(np.int64).reshape(shape)
-        w = np.zeros(shape, np.int64) if w0 is None else np.array(w0).astype(np.int64).reshape(shape)
-        return FixedState(x, w, 0, np.zeros(self.prog.n_cells, np.int64), [])
+        """State words (L, n) int64, at rest or from raw words (as ``FixedModel.initial``)."""
+        L, n = self.prog.n_layers, self.prog.n_cells
+        x = np.zeros((L, n), np.int64) if x0 is None else np.array(x0, dtype=np.int64).reshape(L, n)
+        w = np.zeros((L, n), np.int64) if w0 is None else np.array(w0, dtype=np.int64).reshape(L, n)
+        return FixedState(x, w, 0, np.zeros(n, np.int64), [])
 
     def force_words(self, forces: np.ndarray) -> np.ndarray:
         """Quantize forces (N) into input words, as FixedModel.force_words."""
@@ -353,16 +434,24 @@ class StencilModel:
                         overflow="saturate")
 
     def advance(self, state: FixedState, steps: int, load_cells: np.ndarray | None = None,
-                load_words: np.ndarray | None = None) -> None:
-        """Run ``steps`` steps in place (load_words (steps, n_loads, L) raw input words).
+                load_words: np.ndarray | None = None, trace_every: int = 0,
+                trace_cells: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Run ``steps`` steps in place; the interface and results of ``FixedModel.advance``.
 
-        As in ``FixedModel``, a cell listed twice takes its last input word.
+        load_words (steps, n_loads, L) are raw input words (a cell listed twice takes its last
+        word); returns the traces (rows, L, n_trace) of x and w every ``trace_every`` steps.
         """
         p, f, L = self.prog, self.prog.formats, self.prog.n_layers
         R, C, P = self.rows, self.cols, self.pitch
         word = np.float64 if self.f64 else np.int64
         lc = np.zeros(0, np.int64) if load_cells is None else np.asarray(load_cells, np.int64)
         lw = np.zeros((steps, lc.size, L), np.int64) if load_words is None else np.asarray(load_words, np.int64)
+        if lw.shape != (steps, lc.size, L):
+            raise ValueError(f"load words have shape {lw.shape}, expected {(steps, lc.size, L)}")
+        tc = np.zeros(0, np.int64) if trace_cells is None else np.asarray(trace_cells, np.int64)
+        rows = steps // trace_every if trace_every > 0 else 0
+        tu = np.zeros((rows, L, tc.size), np.int64)
+        tw = np.zeros((rows, L, tc.size), np.int64)
         if lc.size:
             last = lc.size - 1 - np.unique(lc[::-1], return_index=True)[1]     # last occurrence of each cell
             lc, lw = lc[last], lw[:, last]
@@ -371,17 +460,22 @@ class StencilModel:
                                  "quantize forces with force_words")
         load_k = (lc // C + 1) * P + lc % C + 1 - (P + 1)
         load_coef = p.input_coef[lc].astype(np.int64) if p.kind == "second_order" else np.zeros(lc.size, np.int64)
-        xs = np.zeros((2,) + self.shape, word)
+        for name, words, fmt in (("state", state.x, f.state), ("velocity", state.w, f.vel)):
+            if words.size and (words.min() < fmt.min_raw or words.max() > fmt.max_raw):
+                raise ValueError(f"stencil model: {name} words outside the {name} format {fmt}")
+        # words of up to 24 bits are held in float32 (exact): half the state traffic of a step
+        store = np.float32 if self.f64 and max(f.state.word_bits, f.vel.word_bits) <= 24 else word
+        xs = np.zeros((2,) + self.shape, store)
         xs[0, :, 1:R + 1, 1:C + 1] = state.x.reshape(L, R, C)
         _fill_halo(xs[0], self.rrule, self.crule)
-        ws = np.zeros((2,) + self.shape, word)
+        ws = np.zeros((2,) + self.shape, store)
         ws[0, :, 1:R + 1, 1:C + 1] = state.w.reshape(L, R, C)
         ev = np.zeros(steps, np.int64)
         ev_flat = np.zeros(R * P - 2, np.int64)
-        self._run(steps, self.shape, self.pl_start, self.pl_streamed, self.pl_q, self.pl_off, self.pl_value,
-                  self.planes, self.self_plane, self.self_const, self.bias, self.live_mask, self.still_k,
+        self._run(steps, self.shape, self.block, self.pl_start, self.pl_streamed, self.pl_row, self.pl_q, self.pl_off,
+                  self.pl_value, self.planes, self.bn_dst, self.bn_q, self.bn_off, self.bn_row, self.self_plane, self.self_const, self.bias, self.live_mask, self.still_k,
                   self.still_start, xs.reshape(2, L, -1), ws.reshape(2, L, -1), load_k, load_coef, lw, self.rrule,
-                  self.crule, ev, ev_flat)
+                  self.crule, ev, ev_flat, trace_every, (tc // C + 1) * P + tc % C + 1, tu, tw)
         state.x[...] = xs[steps & 1, :, 1:R + 1, 1:C + 1].reshape(state.x.shape)
         if p.kind == "second_order":      # first-order cells have no w: kept as given
             state.w[...] = ws[steps & 1, :, 1:R + 1, 1:C + 1].reshape(state.w.shape)
@@ -389,3 +483,9 @@ class StencilModel:
         state.events_per_cell += np.concatenate([pad, ev_flat, pad]).reshape(R + 2, P)[1:R + 1, 1:C + 1].ravel()
         state.steps += steps
         state.events_per_step.extend(ev.tolist())
+        return tu, tw
+
+
+def fixed_model(prog: Program) -> StencilModel | FixedModel:
+    """The bit-exact fixed-point model of ``prog``: the stencil path for grid programs, else CSR."""
+    return StencilModel(prog) if StencilModel.applicable(prog) else FixedModel(prog)
