@@ -3,7 +3,7 @@
 A float64 holds every integer below 2**53 exactly, and scaling by a power of two is exact, so while
 every raw word and intermediate sum stays below 2**52 in magnitude these functions return exactly
 the words and events of ``cast_word`` / ``fit_word`` (tested against them for every mode). Callers
-check the bound before choosing this path (``exact_f64_bound``). The point is speed: AVX2 has
+check the bound before choosing this path. The point is speed: AVX2 has
 vector float64 floor/min/max/FMA but no 64-bit integer multiply, min/max or arithmetic shift, so
 loops over float64 words vectorise where the int64 ones do not.
 
@@ -14,8 +14,10 @@ and ``hi`` are the raw range of the destination word (as floats), events are 0 n
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
+from fixedpoint.kernels import cast_word, fit_word
 from fixedpoint.modes import (
     EV_NONE, EV_SATURATED, EV_WRAPPED, FLOOR, HALF_AWAY, HALF_DOWN, HALF_UP, HALF_ZERO,
     SATURATE_SYM, TOWARD_ZERO, WRAP,
@@ -68,3 +70,32 @@ def cast_f64(raw, d, lo, hi, wbits, rmode, omode):
     if d > 0:
         return fit_f64(round_scaled(raw * 2.0 ** -d, raw < 0, rmode), lo, hi, wbits, omode)
     return fit_f64(raw * 2.0 ** -d, lo, hi, wbits, omode)
+
+
+
+def cast_any(raw, d, lo, hi, wbits, rmode, omode):
+    """``cast_word`` for integer words, ``cast_f64`` for float64 words; for numba code only.
+
+    Lets one kernel body serve both word back ends: the implementation is chosen from the type
+    of ``raw`` when the caller compiles (no runtime dispatch, nothing captured in a closure).
+    """
+    raise TypeError("cast_any is resolved by numba; call cast_word or cast_f64 from Python")
+
+
+def fit_any(v, lo, hi, wbits, omode):
+    """``fit_word`` for integer words, ``fit_f64`` for float64 words; for numba code only."""
+    raise TypeError("fit_any is resolved by numba; call fit_word or fit_f64 from Python")
+
+
+@overload(cast_any, jit_options={"cache": True})
+def _cast_any(raw, d, lo, hi, wbits, rmode, omode):
+    if isinstance(raw, types.Float):
+        return lambda raw, d, lo, hi, wbits, rmode, omode: cast_f64(raw, d, lo, hi, wbits, rmode, omode)
+    return lambda raw, d, lo, hi, wbits, rmode, omode: cast_word(raw, d, lo, hi, wbits, rmode, omode)
+
+
+@overload(fit_any, jit_options={"cache": True})
+def _fit_any(v, lo, hi, wbits, omode):
+    if isinstance(v, types.Float):
+        return lambda v, lo, hi, wbits, omode: fit_f64(v, lo, hi, wbits, omode)
+    return lambda v, lo, hi, wbits, omode: fit_word(v, lo, hi, wbits, omode)

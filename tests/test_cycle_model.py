@@ -27,20 +27,13 @@ from cnn_array.patterns import make
 from cnn_array.runner import build_template, load_forces, make_program, run_scene
 from cnn_array.scene import load_scene
 from cnn_array.stability import omega_max, stable_step
-from fixedpoint import Format, quantize
-from templates.material import Material
-from templates.nets import ellipsoid, plane
-from templates.program import ChipFormats, program, program_card
+from fixedpoint import quantize
+from templates.nets import ellipsoid
+from templates.program import program, program_card
 from templates.template import assemble
+from tests.randprog import MAT, random_deformation, random_first_order, random_loads, random_state
 
-MAT = Material.from_dict(dict(E=1.0e4, nu=0.3, thickness=2.0e-3, areal_density=2.0, damping=40.0))
 CLOSED = FIELDS[:FIELDS.index("macs") + 1]          # fields StepCycles also has, same names
-# a few (rounding, overflow, acc_overflow) sets per cell kind: each is one functional-model compile
-MODES = {"symplectic_euler": [("half_even", "saturate", "saturate"), ("half_up", "saturate", "saturate"),
-                              ("floor", "wrap", "wrap")],
-         "forward_euler": [("half_away", "saturate_sym", "saturate")],
-         "chua_yang": [("half_even", "saturate", "saturate"), ("toward_zero", "wrap", "saturate")],
-         "fsr": [("half_down", "saturate", "wrap")]}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -95,19 +88,6 @@ def _scene_program(name):
     return sc, make_program(build_template(sc), sc), None, None
 
 
-def _random_formats(rng, modes):
-    sb = int(rng.integers(8, 25))
-    state = Format(sb, sb - int(rng.integers(3, 6)))
-    cb = int(rng.integers(8, 25))
-    coef = Format(cb, cb - 2)
-    vel = None if rng.random() < 0.4 else Format(int(rng.integers(8, 25)), state.frac_bits + int(rng.integers(0, 6)))
-    vb = (vel or state).word_bits
-    need = cb + max(sb, vb) - 1
-    r, o, a = modes
-    return ChipFormats("random", state, coef, min(62, need + int(rng.integers(0, 10))), vel, rounding=r, overflow=o,
-                       acc_overflow=a)
-
-
 def _random_microarch(rng, cols):
     K = int(rng.integers(1, 11))
     need = 5 + (math.ceil(math.log2(K)) if K > 1 else 0)
@@ -116,59 +96,6 @@ def _random_microarch(rng, cols):
                      pipeline_depth=need + int(rng.integers(0, 4)), barrier_cycles=int(rng.integers(0, 4)),
                      halo_words_per_cycle=int(rng.integers(1, 5)), bus_latency_cycles=int(rng.integers(0, 7)),
                      bus_words_per_cycle=float(rng.choice([0.25, 0.5, 1.0, 2.0, 3.0])))
-
-
-def _random_deformation(rng, rows, cols, layers=3):
-    integ = str(rng.choice(["symplectic_euler", "forward_euler"]))
-    modes = MODES[integ][int(rng.integers(len(MODES[integ])))]
-    if rng.random() < 0.5 and layers == 3:
-        net = ellipsoid(rows, cols)
-    else:
-        net = plane(rows, cols, (0.05, 0.04), jitter=float(rng.uniform(0, 0.2)), seed=int(rng.integers(99)),
-                    dim=layers)
-    n = rows * cols
-    fixed = rng.choice(n, size=int(rng.integers(0, n // 3 + 1)), replace=False)
-    t = assemble(net, MAT, "navier", fixed=fixed)
-    if integ == "forward_euler":
-        mat = dataclasses.replace(MAT, damping=2000.0)          # forward Euler needs strong damping
-        t = assemble(net, mat, "navier", fixed=fixed)
-        h = 0.7 * stable_step(omega_max(t), mat.damping, integ)
-    else:
-        h = float(rng.uniform(0.3, 0.9)) * stable_step(omega_max(t), MAT.damping, integ)
-    prog = program(t, _random_formats(rng, modes), h, integ, u_max=1e-3, f_max=0.2)
-    return prog
-
-
-def _random_loads(rng, prog, steps):
-    n_loads = int(rng.integers(0, 3))
-    cells = rng.choice(prog.n_cells, size=n_loads, replace=True).astype(np.int64)
-    half = prog.formats.state.max_raw // 2
-    words = np.zeros((steps, n_loads, prog.n_layers), np.int64)
-    level = rng.integers(-half, half + 1, size=(n_loads, prog.n_layers))
-    for k in range(steps):
-        if rng.random() < 0.3:
-            level = rng.integers(-half, half + 1, size=(n_loads, prog.n_layers))
-        words[k] = level
-    return cells, words
-
-
-def _random_state(rng, prog):
-    f = prog.formats
-    L, n = prog.n_layers, prog.n_cells
-    x0 = rng.integers(f.state.min_raw // 4, f.state.max_raw // 4 + 1, size=(L, n))
-    w0 = rng.integers(f.vel.min_raw // 8, f.vel.max_raw // 8 + 1, size=(L, n))
-    return x0, w0
-
-
-def _random_first_order(rng, rows, cols):
-    integ = str(rng.choice(["chua_yang", "fsr"]))
-    modes = MODES[integ][int(rng.integers(len(MODES[integ])))]
-    card = library.load(str(rng.choice(library.names())))
-    img = make("random", rows, cols, int(rng.integers(99)))
-    fmt = _random_formats(rng, modes)
-    prog = program_card(card, img, fmt, integrator=integ)
-    x0 = quantize(initial_state(card, img, img).ravel(), fmt.state)
-    return prog, x0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -191,18 +118,18 @@ def test_shipped_scenes_match_fixed_model_and_closed_form(name, chip):
 @pytest.mark.parametrize("seed", range(12))
 def test_random_deformation_programs_match(seed):
     rng = np.random.default_rng(1000 + seed)
-    prog = _random_deformation(rng, int(rng.integers(3, 7)), int(rng.integers(3, 7)))
+    prog = random_deformation(rng, int(rng.integers(3, 7)), int(rng.integers(3, 7)))
     ma = _random_microarch(rng, prog.grid[1])
     steps = 40
-    cells, words = _random_loads(rng, prog, steps)
-    x0, w0 = _random_state(rng, prog)
+    cells, words = random_loads(rng, prog, steps)
+    x0, w0 = random_state(rng, prog)
     _check_against_oracles(prog, ma, steps, cells, words, x0, w0)
 
 
 @pytest.mark.parametrize("seed", range(8))
 def test_random_first_order_programs_match(seed):
     rng = np.random.default_rng(2000 + seed)
-    prog, x0 = _random_first_order(rng, int(rng.integers(3, 8)), int(rng.integers(3, 8)))
+    prog, x0 = random_first_order(rng, int(rng.integers(3, 8)), int(rng.integers(3, 8)))
     _check_against_oracles(prog, _random_microarch(rng, prog.grid[1]), 30, x0=x0)
 
 
@@ -226,10 +153,10 @@ def _tiny_cases():
     rng = np.random.default_rng(7)
     castle = load_chip("castle-asic")
     out = []
-    prog = _random_deformation(rng, 4, 5, layers=2)                     # 4 x 5 x 2 plane, W < K
+    prog = random_deformation(rng, 4, 5, layers=2)                      # 4 x 5 x 2 plane, W < K
     ma = dataclasses.replace(castle.microarch, pes=2, multipliers_per_pe=4, template_words_per_cycle=3,
                              pipeline_depth=8, bus_latency_cycles=3, bus_words_per_cycle=0.5)
-    out.append(("plane-4x5x2", prog, ma, *_random_loads(rng, prog, 6), *_random_state(rng, prog), True))
+    out.append(("plane-4x5x2", prog, ma, *random_loads(rng, prog, 6), *random_state(rng, prog), True))
     net = ellipsoid(4, 5)                                                # wrapped columns: a ring of 3 PEs
     t = assemble(net, MAT, "navier", fixed=[0, 1])
     prog = program(t, castle.formats, 0.5 * stable_step(omega_max(t), MAT.damping, "symplectic_euler"),
@@ -245,12 +172,12 @@ def _tiny_cases():
                              pipeline_depth=7)
     x0 = quantize(initial_state(card, img, img).ravel(), fmt.state)
     out.append(("hole-4x5", prog, ma, None, None, x0, None, True))
-    prog = _random_deformation(np.random.default_rng(11), 4, 3, layers=2)  # 4 PEs on 3 columns, K = 1
+    prog = random_deformation(np.random.default_rng(11), 4, 3, layers=2)   # 4 PEs on 3 columns, K = 1
     ma = MicroArch(1e8, 4, 1, 1, 7, 0, 1, 0, 1.0)
-    out.append(("empty-stripe", prog, ma, None, None, *_random_state(rng, prog), True))
-    prog = _random_deformation(np.random.default_rng(12), 3, 4, layers=2)  # one PE, B = 0: COMPUTE back to back
+    out.append(("empty-stripe", prog, ma, None, None, *random_state(rng, prog), True))
+    prog = random_deformation(np.random.default_rng(12), 3, 4, layers=2)   # one PE, B = 0: COMPUTE back to back
     ma = MicroArch(1e8, 1, 9, 9, 9, 0, 1, 0, 1.0)
-    out.append(("unpruned-1pe", prog, ma, None, None, *_random_state(rng, prog), False))
+    out.append(("unpruned-1pe", prog, ma, None, None, *random_state(rng, prog), False))
     card = library.load("LAPLACE")                                       # zero-flux: coefficient registers
     prog = program_card(card, img, fmt)
     ma = MicroArch(1e8, 2, 4, 1, 7, 1, 1, 0, 1.0)                       # W = 1 does not matter in registers

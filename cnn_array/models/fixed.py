@@ -140,6 +140,13 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int):
     return run
 
 
+def check_load_cells(cells: np.ndarray, n_cells: int) -> None:
+    """ValueError unless every loaded cell index is in [0, n_cells)."""
+    bad = cells[(cells < 0) | (cells >= n_cells)]
+    if bad.size:
+        raise ValueError(f"load cell {int(bad[0])} is not a cell of this program (0 .. {n_cells - 1})")
+
+
 @dataclass
 class FixedState:
     """Raw state words of a run: x (u or x) and w (L, n) int64, plus event counters."""
@@ -193,6 +200,7 @@ class FixedModel:
         lw = np.zeros((steps, lc.size, L), np.int64) if load_words is None else np.asarray(load_words, np.int64)
         if lw.shape != (steps, lc.size, L):
             raise ValueError(f"load words have shape {lw.shape}, expected {(steps, lc.size, L)}")
+        check_load_cells(lc, self.prog.n_cells)
         tc = np.zeros(0, np.int64) if trace_cells is None else np.asarray(trace_cells, np.int64)
         rows = steps // trace_every if trace_every > 0 else 0
         tu = np.zeros((rows, L, tc.size), np.int64)

@@ -24,10 +24,11 @@ import numpy as np
 import numba
 from numba import njit, prange
 
-from cnn_array.models.fixed import _KINDS, KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, FixedModel, FixedState
+from cnn_array.models.fixed import (
+    _KINDS, KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, FixedModel, FixedState, check_load_cells,
+)
 from fixedpoint import quantize
-from fixedpoint.kernels import cast_word, fit_word
-from fixedpoint.kernels_f64 import EXACT_F64, cast_f64, fit_f64
+from fixedpoint.kernels_f64 import EXACT_F64, cast_any, fit_any
 from fixedpoint.modes import EV_NONE, overflow_code, rounding_code
 from templates.program import Program, grid_boundary
 
@@ -64,6 +65,37 @@ def _fill_halo(src, rrule, crule):
                 src[q, R + 1, c] = src[q, R, c]
 
 
+@njit(cache=True, inline="always")
+def _out(v, one, kind):
+    """The word a neighbour sees: the output y = f(x) of a Chua-Yang cell, else the state itself."""
+    return min(max(v, -one), one) if kind == KIND_CHUA_YANG else v
+
+
+@njit(cache=True, inline="always")
+def _cell(b0, xo, wo, sc, kind, modes, c, acc_check):
+    """New (x, w) words of one cell from its tap sum b0, old words and self coefficient; events.
+
+    ``modes`` = (rounding, overflow, accumulator overflow) codes; ``c`` = the format constants of
+    ``_kernel`` (power-of-two alignments, drop amounts, ranges); ``acc_check`` False when the
+    caller proved no tap sum can leave the accumulator (the fit is compiled out).
+    """
+    rmode, omode, acc_omode = modes
+    sc_u, sc_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = c
+    a = (b0 + sc * xo) * sc_u if kind >= 2 else b0 * sc_u + (sc * wo) * sc_w
+    e1 = EV_NONE
+    if acc_check:
+        a, e1 = fit_any(a, a_lo, a_hi, a_bits, acc_omode)
+    if kind >= 2:
+        nx, e2 = cast_any(a, d, s_lo, s_hi, s_bits, rmode, omode)
+        if kind == KIND_FSR:
+            nx = min(max(nx, -one), one)
+        return nx, wo, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE)
+    nw, e2 = cast_any(a, d, v_lo, v_hi, v_bits, rmode, omode)
+    du, e4 = cast_any(nw if kind == KIND_SYMPLECTIC else wo, dv, s_lo, s_hi, s_bits, rmode, omode)
+    nx, e3 = fit_any(xo + du, s_lo, s_hi, s_bits, omode)
+    return nx, nw, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE) + np.int64((e3 | e4) != EV_NONE)
+
+
 @lru_cache(maxsize=None)
 def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts: tuple, layout: tuple,
             parallel: bool):
@@ -74,64 +106,21 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
     runtime parameters). ``layout`` = (per-cell self coefficients, a bias plane, accumulator fit
     needed) removes branches and work a program does not need. One specialisation per chip
     arithmetic, cell kind, back end and layout.
+
+    The closure holds plain values only and calls module-level helpers: numba's on-disk cache keys
+    a closure on the pickles of its cell values, and a dispatcher among them (its pickle carries a
+    random per-process id) would make every process compile afresh (``tests/test_stencil.py``
+    checks the key).
     """
     word = np.float64 if f64 else np.int64
-    cast = cast_f64 if f64 else cast_word
-    fit = fit_f64 if f64 else fit_word
     sc_u, sc_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = consts
     has_self_plane, has_bias, acc_check = layout
+    modes = (rmode, omode, acc_omode)
     # shifts as multiplies by powers of two (exact in both back ends; an int64 multiply by a
     # power-of-two constant compiles to the shift)
-    sc_u, sc_w = word(sc_u), word(sc_w)
-    s_lo, s_hi, v_lo, v_hi, a_lo, a_hi, one = (word(c) for c in (s_lo, s_hi, v_lo, v_hi, a_lo, a_hi, one))
-
-    @njit(cache=True, inline="always")
-    def fit_acc(v):
-        """The accumulator fit; skipped when the caller proved no tap sum can leave its range."""
-        if acc_check:
-            return fit(v, a_lo, a_hi, a_bits, acc_omode)
-        return v, EV_NONE
-
-    @njit(cache=True, inline="always")
-    def cell(b0, xo, wo, sc):
-        """New (x, w) words of one cell from its tap sum b0, old words and self coefficient; events."""
-        if kind >= 2:
-            a, e1 = fit_acc((b0 + sc * xo) * sc_u)
-            nx, e2 = cast(a, d, s_lo, s_hi, s_bits, rmode, omode)
-            if kind == KIND_FSR:
-                nx = min(max(nx, -one), one)
-            return nx, wo, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE)
-        a, e1 = fit_acc(b0 * sc_u + (sc * wo) * sc_w)
-        nw, e2 = cast(a, d, v_lo, v_hi, v_bits, rmode, omode)
-        du, e4 = cast(nw if kind == KIND_SYMPLECTIC else wo, dv, s_lo, s_hi, s_bits, rmode, omode)
-        nx, e3 = fit(xo + du, s_lo, s_hi, s_bits, omode)
-        return nx, nw, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE) + np.int64((e3 | e4) != EV_NONE)
-
-    @njit(cache=True, inline="always")
-    def out(v):
-        """The word a neighbour sees: the output y = f(x) of a Chua-Yang cell, else the state."""
-        v = word(v)
-        return min(max(v, -one), one) if kind == KIND_CHUA_YANG else v
-
-    @njit(cache=True, inline="always")
-    def stream(acc, planes, pl_row, pl_q, pl_off, j, j_end, x, k0, n, P):
-        """acc += the tap planes j .. j_end - 1 (rows pl_row of ``planes``) times their sources."""
-        o = k0 + P + 1
-        while j < j_end:
-            c0 = planes[pl_row[j], k0:k0 + n]
-            x0 = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
-            if j + 3 <= j_end:
-                c1 = planes[pl_row[j + 1], k0:k0 + n]
-                x1 = x[pl_q[j + 1], o + pl_off[j + 1]:o + pl_off[j + 1] + n]
-                c2 = planes[pl_row[j + 2], k0:k0 + n]
-                x2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
-                for t in range(n):
-                    acc[t] += word(c0[t]) * out(x0[t]) + word(c1[t]) * out(x1[t]) + word(c2[t]) * out(x2[t])
-                j += 3
-            else:
-                for t in range(n):
-                    acc[t] += word(c0[t]) * out(x0[t])
-                j += 1
+    c = (word(sc_u), word(sc_w), d, dv, word(s_lo), word(s_hi), s_bits, word(v_lo), word(v_hi), v_bits,
+         word(a_lo), word(a_hi), a_bits, word(one))
+    one = word(one)
 
     @njit(cache=True, parallel=parallel)
     def run(steps, shape, blk, pl_start, pl_streamed, pl_row, pl_q, pl_off, pl_value, planes, bn_dst, bn_q, bn_off,
@@ -184,9 +173,9 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                     c21 = planes[bn_row[u, 2, 1], k0:k0 + n]
                     c22 = planes[bn_row[u, 2, 2], k0:k0 + n]
                     for t in range(n):
-                        y0 = out(x0[t])
-                        y1 = out(x1[t])
-                        y2 = out(x2[t])
+                        y0 = _out(word(x0[t]), one, kind)
+                        y1 = _out(word(x1[t]), one, kind)
+                        y2 = _out(word(x2[t]), one, kind)
                         a0[t] += word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
                         a1[t] += word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
                         a2[t] += word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
@@ -194,12 +183,29 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                     ap = acc[p]
                     # the other streamed planes three at a time, then space-invariant taps (registers)
                     j_end = pl_start[p] + pl_streamed[p]
-                    stream(ap, planes, pl_row, pl_q, pl_off, pl_start[p], j_end, x, k0, n, P)
+                    j = pl_start[p]
+                    while j < j_end:
+                        c0 = planes[pl_row[j], k0:k0 + n]
+                        x0 = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
+                        if j + 3 <= j_end:
+                            c1 = planes[pl_row[j + 1], k0:k0 + n]
+                            x1 = x[pl_q[j + 1], o + pl_off[j + 1]:o + pl_off[j + 1] + n]
+                            c2 = planes[pl_row[j + 2], k0:k0 + n]
+                            x2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
+                            for t in range(n):
+                                ap[t] += (word(c0[t]) * _out(word(x0[t]), one, kind)
+                                          + word(c1[t]) * _out(word(x1[t]), one, kind)
+                                          + word(c2[t]) * _out(word(x2[t]), one, kind))
+                            j += 3
+                        else:
+                            for t in range(n):
+                                ap[t] += word(c0[t]) * _out(word(x0[t]), one, kind)
+                            j += 1
                     for j in range(j_end, pl_start[p + 1]):
                         xq = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
                         cv = pl_value[j]
                         for t in range(n):
-                            ap[t] += cv * out(xq[t])
+                            ap[t] += cv * _out(word(xq[t]), one, kind)
                     for t in range(load_k.size):           # input words of the loaded cells
                         kk = load_k[t] - k0
                         if kk >= 0 and kk < n:
@@ -214,7 +220,8 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                     # counts (usually none) are booked per live cell only when the block has any
                     flagged = 0
                     for t in range(n):
-                        nx, nw, e = cell(ap[t], word(xp[t]), word(wp[t]), scp[t] if has_self_plane else self_const)
+                        nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]), scp[t] if has_self_plane else self_const,
+                                          kind, modes, c, acc_check)
                         xnp[t] = nx
                         if kind < 2:
                             wnp[t] = nw
@@ -452,11 +459,12 @@ class StencilModel:
         rows = steps // trace_every if trace_every > 0 else 0
         tu = np.zeros((rows, L, tc.size), np.int64)
         tw = np.zeros((rows, L, tc.size), np.int64)
+        check_load_cells(lc, p.n_cells)
         if lc.size:
             last = lc.size - 1 - np.unique(lc[::-1], return_index=True)[1]     # last occurrence of each cell
-            lc, lw = lc[last], lw[:, last]
-            if np.abs(lw).max(initial=0) > 2 ** (f.state.word_bits - 1):
-                raise ValueError(f"stencil model: input words exceed the state format {f.state}; "
+            lc, lw = lc[last], np.ascontiguousarray(lw[:, last])
+            if lw.size and (lw.min() < f.state.min_raw or lw.max() > f.state.max_raw):
+                raise ValueError(f"stencil model: input words outside the state format {f.state}; "
                                  "quantize forces with force_words")
         load_k = (lc // C + 1) * P + lc % C + 1 - (P + 1)
         load_coef = p.input_coef[lc].astype(np.int64) if p.kind == "second_order" else np.zeros(lc.size, np.int64)

@@ -1,0 +1,312 @@
+"""Stencil fast path (cnn_array.models.stencil) against the CSR functional model, bit for bit.
+
+Oracle: ``FixedModel`` (independent implementation: pruned CSR taps, one int64 sum per cell).
+Every comparison is exact on the final x and w words, the events per cell and the events per step.
+The programs cover both word back ends (float64 under the 2**52 bound, int64 otherwise), the
+serial and the parallel kernel, each layout flag (per-cell self coefficients, bias plane,
+accumulator fit), every overflow mode and all seven rounding modes, open / wrap / replicate
+boundaries, fixed cells, saturation and wrap events, runs split over two calls, and loads that
+repeat a cell.
+
+Each distinct arithmetic (word formats, modes, layout) compiles its own stencil kernel, a few
+seconds cold, so the random programs share one arithmetic per seed (several random nets each)
+and the hand-built programs combine several properties each.
+"""
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cnn_array.chips import load_chip
+from cnn_array.models import stencil
+from cnn_array.models.fixed import FixedModel
+from cnn_array.models.stencil import StencilModel
+from cnn_array.stability import omega_max, stable_step
+from templates.nets import plane
+from templates.program import ChipFormats, Program, grid_boundary, program
+from templates.template import assemble
+from tests.randprog import (
+    MAT, random_deformation, random_first_order, random_loads, random_net_program, random_state,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFORMATION_SEEDS = (3000, 3001, 3005)
+FIRST_ORDER_SEEDS = (4003, 4004)
+NETS_PER_SEED = 4                   # random nets per seed in the seed's arithmetic (one kernel compile)
+
+
+def _compare(prog: Program, steps: int, cells=None, words=None, x0=None, w0=None, split: int | None = None):
+    """Run both models; assert identical words and events. ``split``: the stencil run in two calls."""
+    assert StencilModel.applicable(prog)
+    fm, sm = FixedModel(prog), StencilModel(prog)
+    a, b = fm.initial(x0, w0), sm.initial(x0, w0)
+    fm.advance(a, steps, cells, words)
+    if split is None:
+        sm.advance(b, steps, cells, words)
+    else:
+        for lo, hi in ((0, split), (split, steps)):
+            sm.advance(b, hi - lo, cells, None if words is None else words[lo:hi])
+    assert b.steps == a.steps == steps
+    assert np.array_equal(b.x.reshape(a.x.shape), a.x)
+    assert np.array_equal(b.w.reshape(a.w.shape), a.w)
+    assert np.array_equal(b.events_per_cell, a.events_per_cell)
+    assert b.events_per_step == a.events_per_step
+    return sm, a
+
+
+def _deformations(seed: int) -> tuple[list[Program], np.random.Generator]:
+    """The seed's random program, then more random nets (size, kind, fixed cells, step) in its arithmetic."""
+    rng = np.random.default_rng(seed)
+    progs = [random_deformation(rng, int(rng.integers(3, 9)), int(rng.integers(3, 9)))]
+    while len(progs) < NETS_PER_SEED:
+        progs.append(random_net_program(rng, int(rng.integers(3, 9)), int(rng.integers(3, 9)), progs[0].formats,
+                                        progs[0].integrator))
+    return progs, rng
+
+
+def _first_order(seed: int, boundary: str | None = None) -> tuple[Program, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return random_first_order(rng, int(rng.integers(3, 9)), int(rng.integers(3, 9)), boundary=boundary)
+
+
+def _net_program(net, chip: ChipFormats, fixed=(), grade: float = 0.0, integ: str = "symplectic_euler") -> Program:
+    """Second-order program of ``net``; ``grade`` > 0 raises damping linearly across the columns
+    (to 1 + grade times the material's at the last column), so every column has its own self coefficient."""
+    t = assemble(net, MAT, "navier", fixed=np.asarray(fixed, np.int64))
+    if grade:
+        col = np.arange(t.n_cells) % net.grid[1]
+        t = dataclasses.replace(t, damping=t.damping * (1.0 + grade * col / col.max()))
+    h = 0.6 * stable_step(omega_max(t), MAT.damping * (1.0 + grade), integ)
+    return program(t, chip, h, integ, u_max=1e-3, f_max=0.2)
+
+
+@lru_cache(maxsize=None)
+def _wide() -> Program:
+    """7 x 9 plane, graded damping, two fixed cells; ideal-s28's 28-bit words with the accumulator one
+    product wide (55 bits, so it needs the fit), half_zero rounding and saturate_sym overflow."""
+    chip = dataclasses.replace(load_chip("ideal-s28").formats, acc_bits=55, rounding="half_zero",
+                               overflow="saturate_sym", acc_overflow="saturate_sym")
+    return _net_program(plane(7, 9, (0.05, 0.04), jitter=0.1, seed=3, dim=3), chip, fixed=[0, 40], grade=3.0)
+
+
+@lru_cache(maxsize=None)
+def _large() -> Program:
+    """64 x 64 plane (4096 cells: the parallel kernel), graded damping, every 37th cell fixed; falcon-fpga
+    words (float64 path) with half_up rounding."""
+    chip = dataclasses.replace(load_chip("falcon-fpga").formats, rounding="half_up")
+    return _net_program(plane(64, 64, (0.3, 0.3), jitter=0.1, seed=4, dim=3), chip, fixed=np.arange(0, 4096, 37),
+                        grade=1.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# seeded random programs (tests/randprog.py)
+
+def test_random_programs_cover_what_the_module_claims():
+    """The seeds below reach both integrators, every overflow mode, both column rules and both acc layouts."""
+    seen = set()
+    for prog in (p for s in DEFORMATION_SEEDS for p in _deformations(s)[0]):
+        m = StencilModel(prog)
+        assert m.f64 and not m.layout[0] and not m.layout[1]
+        seen |= {prog.integrator, prog.formats.overflow, ("cols", grid_boundary(prog.nbr, prog.grid)["cols"]),
+                 ("acc_check", m.layout[2])}
+    assert {"symplectic_euler", "forward_euler", "saturate", "wrap", "saturate_sym", ("cols", "open"),
+            ("cols", "wrap"), ("acc_check", True), ("acc_check", False)} <= seen
+    kinds = {_first_order(s)[0].integrator for s in FIRST_ORDER_SEEDS}
+    assert kinds == {"chua_yang", "fsr"}
+
+
+@pytest.mark.parametrize("seed", DEFORMATION_SEEDS)
+def test_random_deformation_programs_match(seed):
+    progs, rng = _deformations(seed)
+    steps = 40
+    events = 0
+    for prog in progs:
+        cells, words = random_loads(rng, prog, steps)
+        x0, w0 = random_state(rng, prog)
+        _, a = _compare(prog, steps, cells, words, x0, w0, split=17)
+        assert not np.array_equal(a.x, x0)                # the net moved: the comparison is not vacuous
+        events += sum(a.events_per_step)
+    assert events > 0 or progs[0].formats.overflow == "saturate_sym"   # saturate and wrap seeds hit their events
+
+
+@pytest.mark.parametrize("seed", FIRST_ORDER_SEEDS)
+def test_random_first_order_programs_match(seed):
+    """The seed's card and image with each boundary kind (open, replicate and wrap halos)."""
+    rules = set()
+    for kind in ("fixed", "zeroflux", "periodic"):
+        prog, x0 = _first_order(seed, kind)
+        rules.add(tuple(grid_boundary(prog.nbr, prog.grid).values()))
+        _, a = _compare(prog, 30, x0=x0, split=11)
+        assert not np.array_equal(a.x.ravel(), x0)
+    assert rules == {("open", "open"), ("replicate", "replicate"), ("wrap", "wrap")}
+
+
+# ---------------------------------------------------------------------------------------------
+# back ends, layouts, events, the parallel kernel
+
+def test_int64_back_end_self_plane_accumulator_fit_and_events():
+    """28-bit words and taps fail the 2**52 bound (int64 words); graded damping gives a self plane.
+    A moderate run, then extreme words everywhere (fixed cells too) and full-scale loads: events."""
+    prog = _wide()
+    m = StencilModel(prog)
+    assert m.f64 is False and m.layout[0] and m.layout[2]
+    assert len(np.unique(prog.self_coef)) == prog.grid[1]                    # one self coefficient per column
+    rng = np.random.default_rng(5)
+    steps = 30
+    cells = np.array([10, 31, 52])
+    x0, w0 = random_state(rng, prog)
+    _, a = _compare(prog, steps, cells, rng.integers(-(1 << 20), 1 << 20, (steps, 3, 3)), x0, w0, split=9)
+    assert np.abs(a.x).max() > 2 ** 24                    # the int64 path carried words beyond float32's
+    s = prog.formats.state
+    x0 = rng.choice([s.min_raw, s.max_raw], (3, prog.n_cells))
+    w0 = rng.choice([s.min_raw, s.max_raw], (3, prog.n_cells))
+    words = np.tile(np.array([[s.max_raw] * 3, [s.min_raw] * 3, [s.max_raw, s.min_raw, 0]]), (steps, 1, 1))
+    _, a = _compare(prog, steps, cells, words, x0, w0, split=12)
+    assert sum(a.events_per_step) > 0 and (a.events_per_cell > 0).sum() > prog.n_cells // 2
+    assert (a.events_per_cell[prog.fixed] == 0).all()   # fixed cells' words are never cast
+
+
+def _worst_acc(prog: Program) -> int:
+    """Largest |accumulator| any state words, velocity words and accepted input words can give, cell by
+    cell (exact integers, from the program's words): the tap sum before the accumulator fit."""
+    f = prog.formats
+    s_max, w_max = 1 << (f.state.word_bits - 1), 1 << (f.vel.word_bits - 1)
+    sh_u = f.acc.frac_bits - f.coef.frac_bits - f.state.frac_bits
+    sh_w = f.acc.frac_bits - f.coef.frac_bits - f.vel.frac_bits
+    present = (prog.nbr >= 0)[None, None]
+    taps = np.abs(np.where(present, prog.coef, 0)).astype(object).sum(axis=(1, 3))        # (L, n)
+    if prog.kind == "first_order":
+        y_max = 1 << f.state.frac_bits if prog.integrator == "chua_yang" else s_max
+        worst = (taps * y_max + np.abs(prog.self_coef).astype(object) * s_max
+                 + np.abs(prog.bias).astype(object)) * (1 << sh_u)
+    else:
+        worst = ((taps * s_max + np.abs(prog.input_coef).astype(object)[None] * s_max
+                  + np.abs(prog.bias).astype(object)) * (1 << sh_u)
+                 + np.abs(prog.self_coef).astype(object) * w_max * (1 << sh_w))
+    return int(worst[:, ~prog.fixed].max())
+
+
+def test_accumulator_fit_is_dropped_only_when_no_sum_can_leave_the_range():
+    """layout[2] False claims every tap sum fits the accumulator: check it against the exact worst case."""
+    progs = [_wide(), _large()] + [p for s in DEFORMATION_SEEDS for p in _deformations(s)[0]] \
+        + [_first_order(s)[0] for s in FIRST_ORDER_SEEDS]
+    flags = []
+    for prog in progs:
+        fit = StencilModel(prog).layout[2]
+        flags.append(fit)
+        if not fit:
+            assert _worst_acc(prog) <= prog.formats.acc.max_raw
+    assert True in flags and False in flags
+
+
+def test_large_net_runs_the_parallel_kernel():
+    prog = _large()
+    assert prog.n_cells >= stencil.PARALLEL_CELLS
+    m = StencilModel(prog)
+    assert m._run.targetoptions["parallel"] is True and m.f64 and m.layout[0] and not m.layout[2]
+    rng = np.random.default_rng(3)
+    x0, w0 = random_state(rng, prog)
+    steps = 4
+    words = rng.integers(-4000, 4000, (steps, 3, 3))
+    _, a = _compare(prog, steps, np.array([100, 2080, 4000]), words, x0, w0)
+    assert not np.array_equal(a.x, x0)
+
+
+def test_kernel_variants_differ_in_numbas_cache_key(monkeypatch):
+    """numba keys a cached closure on its cell values, not on ``parallel=``: the flag must be a cell."""
+    prog = _wide()
+    serial = StencilModel(prog)
+    monkeypatch.setattr(stencil, "PARALLEL_CELLS", 1)
+    par = StencilModel(prog)
+    for m, flag in ((serial, False), (par, True)):
+        code = m._run.py_func.__code__
+        assert "parallel" in code.co_freevars
+        assert m._run.py_func.__closure__[code.co_freevars.index("parallel")].cell_contents is flag
+        assert m._run.targetoptions["parallel"] is flag
+    keys = [m._run._cache._index_key((), m._run.targetctx.codegen()) for m in (serial, par)]
+    assert keys[0] != keys[1]
+
+
+_KEY = """
+from cnn_array import library
+from cnn_array.chips import load_chip
+from cnn_array.models.stencil import StencilModel
+from cnn_array.patterns import make
+from templates.program import program_card
+m = StencilModel(program_card(library.load("EDGE"), make("random", 8, 8, 0), load_chip("falcon-fpga").formats))
+key = m._run._cache._index_key((), m._run.targetctx.codegen())[2]
+"""
+
+
+def test_kernel_cache_key_is_the_same_in_a_fresh_process():
+    """cache=True only saves the compile if a new process computes the same index key for the same program."""
+    ns: dict = {}
+    exec(_KEY, ns)
+    out = subprocess.run([sys.executable, "-c", _KEY + "print(key)"], cwd=ROOT, capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == str(ns["key"])
+
+
+# ---------------------------------------------------------------------------------------------
+# loads
+
+def test_a_cell_loaded_twice_takes_its_last_word():
+    prog = _wide()
+    steps = 12
+    rng = np.random.default_rng(8)
+    w = rng.integers(-(1 << 20), 1 << 20, (steps, 3, 3))
+    dup = np.array([22, 49, 22])
+    fm = FixedModel(prog)
+
+    def fixed_run(cells, words):
+        st = fm.initial()
+        fm.advance(st, steps, cells, words)
+        return st
+
+    last = fixed_run(dup[1:], w[:, 1:])
+    ref = fixed_run(dup, w)
+    assert np.array_equal(ref.x, last.x) and np.array_equal(ref.w, last.w)      # FixedModel: the last word wins
+    first = fixed_run(dup[:2], w[:, :2])
+    summed = fixed_run(dup[:2], np.stack([w[:, 0] + w[:, 2], w[:, 1]], axis=1))
+    assert not np.array_equal(first.x, ref.x) and not np.array_equal(summed.x, ref.x)   # and it matters here
+    _compare(prog, steps, dup, w)
+
+
+def test_extreme_load_words_pass_and_out_of_range_ones_are_refused():
+    prog = _wide()
+    s = prog.formats.state
+    steps = 3
+    ok = np.tile(np.array([[s.max_raw, s.min_raw, 0], [s.min_raw, s.max_raw, s.max_raw]]), (steps, 1, 1))
+    _compare(prog, steps, np.array([30, 31]), ok)
+    m = StencilModel(prog)
+    for bad in (s.max_raw + 2, s.min_raw - 1, 1 << 40):
+        words = np.zeros((steps, 2, 3), np.int64)
+        words[1, 1, 2] = bad
+        st = m.initial()
+        with pytest.raises(ValueError, match="input word"):
+            m.advance(st, steps, np.array([30, 31]), words)
+        assert st.steps == 0 and not st.x.any()          # refused before any step ran
+
+
+def test_load_word_one_above_the_state_range_is_refused():
+    prog = _wide()
+    m = StencilModel(prog)
+    words = np.zeros((2, 2, 3), np.int64)
+    words[0, 0, 0] = prog.formats.state.max_raw + 1
+    with pytest.raises(ValueError, match="input word"):
+        m.advance(m.initial(), 2, np.array([30, 31]), words)
+
+
+def test_load_cells_outside_the_program_are_refused_by_both_models():
+    prog = _wide()
+    for model in (FixedModel(prog), StencilModel(prog)):
+        for cell in (-1, prog.n_cells):
+            with pytest.raises(ValueError, match="load cell"):
+                model.advance(model.initial(), 1, np.array([cell]), np.zeros((1, 1, 3), np.int64))
