@@ -122,7 +122,7 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
          word(a_lo), word(a_hi), a_bits, word(one))
     one = word(one)
 
-    @njit(cache=True, parallel=parallel)
+    @njit(cache=True, parallel=parallel, fastmath={"contract"} if f64 else False)
     def run(steps, shape, blk, pl_start, pl_streamed, pl_row, pl_q, pl_off, pl_value, planes, bn_dst, bn_q, bn_off,
             bn_row, self_plane, self_const, bias, live_mask, still_k, still_start, xs, ws, load_k, load_coef,
             load_words, rrule, crule, ev_step, ev_flat, trace_every, trace_k, trace_u, trace_w):
@@ -176,9 +176,10 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                         y0 = _out(word(x0[t]), one, kind)
                         y1 = _out(word(x1[t]), one, kind)
                         y2 = _out(word(x2[t]), one, kind)
-                        a0[t] += word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
-                        a1[t] += word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
-                        a2[t] += word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
+                        # left to right: with contraction each product is one fused multiply-add
+                        a0[t] = a0[t] + word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
+                        a1[t] = a1[t] + word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
+                        a2[t] = a2[t] + word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
                 for p in range(L):
                     ap = acc[p]
                     # the other streamed planes three at a time, then space-invariant taps (registers)
@@ -193,9 +194,9 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                             c2 = planes[pl_row[j + 2], k0:k0 + n]
                             x2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
                             for t in range(n):
-                                ap[t] += (word(c0[t]) * _out(word(x0[t]), one, kind)
-                                          + word(c1[t]) * _out(word(x1[t]), one, kind)
-                                          + word(c2[t]) * _out(word(x2[t]), one, kind))
+                                ap[t] = (ap[t] + word(c0[t]) * _out(word(x0[t]), one, kind)
+                                         + word(c1[t]) * _out(word(x1[t]), one, kind)
+                                         + word(c2[t]) * _out(word(x2[t]), one, kind))
                             j += 3
                         else:
                             for t in range(n):
@@ -471,12 +472,10 @@ class StencilModel:
         for name, words, fmt in (("state", state.x, f.state), ("velocity", state.w, f.vel)):
             if words.size and (words.min() < fmt.min_raw or words.max() > fmt.max_raw):
                 raise ValueError(f"stencil model: {name} words outside the {name} format {fmt}")
-        # words of up to 24 bits are held in float32 (exact): half the state traffic of a step
-        store = np.float32 if self.f64 and max(f.state.word_bits, f.vel.word_bits) <= 24 else word
-        xs = np.zeros((2,) + self.shape, store)
+        xs = np.zeros((2,) + self.shape, word)
         xs[0, :, 1:R + 1, 1:C + 1] = state.x.reshape(L, R, C)
         _fill_halo(xs[0], self.rrule, self.crule)
-        ws = np.zeros((2,) + self.shape, store)
+        ws = np.zeros((2,) + self.shape, word)
         ws[0, :, 1:R + 1, 1:C + 1] = state.w.reshape(L, R, C)
         ev = np.zeros(steps, np.int64)
         ev_flat = np.zeros(R * P - 2, np.int64)
