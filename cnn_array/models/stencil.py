@@ -1,20 +1,22 @@
 """Fast path of the fixed-point functional model for grid programs: streamed 3 x 3 stencil planes.
 
-Same arithmetic as ``cnn_array.models.fixed`` (bit-identical words and events, tested), laid out
-the way the chip streams it. Each layer's state sits in a padded array (one halo cell around the
-grid, filled by the program's per-axis boundary rules, ``templates.program.grid_boundary``),
-flattened with a row pitch of ``cols + 2``: the neighbour (dr, dc) of flat index i is i + dr *
-pitch + dc for every cell, so one tap of the template is one contiguous, vectorisable multiply-add
-over a block of the array (the halo columns ride along and are discarded). Each active tap (layer
-p, source layer q, slot s) is a plane of coefficient words in the narrowest integer dtype that
-holds them, or a register when it is space-invariant (DESIGN 4); taps that are zero for every cell
-are absent (DESIGN 9). A step runs block by block (rows split over the machine's cores on large
-nets): all tap planes of a layer accumulate into an L1-resident block, which is then finalised
-(accumulator fit, rounding casts, update, events) before the next block.
+Same arithmetic, interface and results as ``cnn_array.models.fixed`` (bit-identical words, events
+and traces; ``tests/test_stencil.py``); ``fixed_model(prog)`` picks this path when the program is
+a grid with per-axis boundary rules. Each layer's state sits in a padded array (one halo cell
+around the grid, filled by the rules of ``templates.program.grid_boundary``), flattened with a row
+pitch of ``cols + 2``: the neighbour (dr, dc) of flat index i is i + dr * pitch + dc for every
+cell, so one tap of the template is one contiguous, vectorisable multiply-add over a block of the
+array (the halo columns ride along and are discarded). Taps that are zero for every cell are
+absent (DESIGN 9), space-invariant ones are registers (DESIGN 4), the others are planes of
+coefficient words; bundles of nine planes (three source words feeding three layers) run in one
+pass. A step runs block by block (rows split over the machine's cores on large nets): the taps
+accumulate into an L1-resident block per layer, which is then finalised (accumulator fit,
+rounding casts, update, events) before the next block.
 
 Two arithmetic back ends share the loop: float64 words, used whenever every raw word and partial
 sum provably stays below 2**52 (exact, and it vectorises: AVX2 has no 64-bit integer multiply,
 min/max or arithmetic shift), and int64 words otherwise (e.g. 28-bit words with 28-bit taps).
+Layout and measured speed: docs/fixed_point_model.md, docs/performance.md.
 """
 from __future__ import annotations
 

@@ -33,9 +33,11 @@ from templates.atomic import write_text_atomic
 POINTS = "points"
 PLAN = "plan.json"
 EXECUTORS = ("local", "dask")
-# what the Dask nanny sets in every worker (distributed.nanny.pre-spawn-environ); the local pool
-# uses the same, so both executors run identical single-threaded BLAS
-WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+# what the Dask nanny sets in every worker (distributed.nanny.pre-spawn-environ), plus one numba
+# thread: one worker per core, so the parallel stencil kernel would only oversubscribe the cores
+# (a spinning OpenMP team on a busy core runs 60x slower, docs/performance.md). Both executors
+# spawn their workers with it, so they run identical single-threaded code.
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "NUMBA_NUM_THREADS": "1"}
 
 
 def clean_json(obj: Any) -> Any:
