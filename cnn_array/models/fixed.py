@@ -140,11 +140,24 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int):
     return run
 
 
-def check_load_cells(cells: np.ndarray, n_cells: int) -> None:
-    """ValueError unless every loaded cell index is in [0, n_cells)."""
-    bad = cells[(cells < 0) | (cells >= n_cells)]
+def load_arrays(load_cells, load_words, steps: int, layers: int, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """(cells, words) of an ``advance`` call as int64 arrays; ValueError on a wrong words shape
+    (steps, n_loads, layers) or a cell outside [0, n_cells)."""
+    lc = np.zeros(0, np.int64) if load_cells is None else np.asarray(load_cells, np.int64)
+    lw = np.zeros((steps, lc.size, layers), np.int64) if load_words is None else np.asarray(load_words, np.int64)
+    if lw.shape != (steps, lc.size, layers):
+        raise ValueError(f"load words have shape {lw.shape}, expected {(steps, lc.size, layers)}")
+    bad = lc[(lc < 0) | (lc >= n_cells)]
     if bad.size:
         raise ValueError(f"load cell {int(bad[0])} is not a cell of this program (0 .. {n_cells - 1})")
+    return lc, lw
+
+
+def trace_buffers(trace_cells, trace_every: int, steps: int, layers: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(cells, x trace, w trace) of an ``advance`` call: one row every ``trace_every`` steps."""
+    tc = np.zeros(0, np.int64) if trace_cells is None else np.asarray(trace_cells, np.int64)
+    rows = steps // trace_every if trace_every > 0 else 0
+    return tc, np.zeros((rows, layers, tc.size), np.int64), np.zeros((rows, layers, tc.size), np.int64)
 
 
 @dataclass
@@ -196,15 +209,8 @@ class FixedModel:
         """
         f = self.prog.formats
         L = self.prog.n_layers
-        lc = np.zeros(0, np.int64) if load_cells is None else np.asarray(load_cells, np.int64)
-        lw = np.zeros((steps, lc.size, L), np.int64) if load_words is None else np.asarray(load_words, np.int64)
-        if lw.shape != (steps, lc.size, L):
-            raise ValueError(f"load words have shape {lw.shape}, expected {(steps, lc.size, L)}")
-        check_load_cells(lc, self.prog.n_cells)
-        tc = np.zeros(0, np.int64) if trace_cells is None else np.asarray(trace_cells, np.int64)
-        rows = steps // trace_every if trace_every > 0 else 0
-        tu = np.zeros((rows, L, tc.size), np.int64)
-        tw = np.zeros((rows, L, tc.size), np.int64)
+        lc, lw = load_arrays(load_cells, load_words, steps, L, self.prog.n_cells)
+        tc, tu, tw = trace_buffers(trace_cells, trace_every, steps, L)
         ev_step = np.zeros(steps, np.int64)
         p = self.prog
         self._run(steps, self.taps.indptr, self.taps.src, self.taps.coef, p.self_coef, p.input_coef, p.bias,

@@ -27,9 +27,9 @@ import numba
 from numba import njit, prange
 
 from cnn_array.models.fixed import (
-    _KINDS, KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, FixedModel, FixedState, check_load_cells,
+    _KINDS, KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, FixedModel, FixedState, load_arrays,
+    trace_buffers,
 )
-from fixedpoint import quantize
 from fixedpoint.kernels_f64 import EXACT_F64, cast_any, fit_any
 from fixedpoint.modes import EV_NONE, overflow_code, rounding_code
 from templates.program import Program, grid_boundary
@@ -430,18 +430,9 @@ class StencilModel:
         """Whether the program can run on the stencil path."""
         return prog.grid is not None and grid_boundary(prog.nbr, prog.grid) is not None
 
-    def initial(self, x0: np.ndarray | None = None, w0: np.ndarray | None = None) -> FixedState:
-        """State words (L, n) int64, at rest or from raw words (as ``FixedModel.initial``)."""
-        L, n = self.prog.n_layers, self.prog.n_cells
-        x = np.zeros((L, n), np.int64) if x0 is None else np.array(x0, dtype=np.int64).reshape(L, n)
-        w = np.zeros((L, n), np.int64) if w0 is None else np.array(w0, dtype=np.int64).reshape(L, n)
-        return FixedState(x, w, 0, np.zeros(n, np.int64), [])
-
-    def force_words(self, forces: np.ndarray) -> np.ndarray:
-        """Quantize forces (N) into input words, as FixedModel.force_words."""
-        f = self.prog.formats
-        return quantize(np.asarray(forces, np.float64) / self.prog.f_scale, f.state, rounding=f.rounding,
-                        overflow="saturate")
+    # the same state words and input quantization as the CSR model (they depend on the program only)
+    initial = FixedModel.initial
+    force_words = FixedModel.force_words
 
     def advance(self, state: FixedState, steps: int, load_cells: np.ndarray | None = None,
                 load_words: np.ndarray | None = None, trace_every: int = 0,
@@ -454,15 +445,8 @@ class StencilModel:
         p, f, L = self.prog, self.prog.formats, self.prog.n_layers
         R, C, P = self.rows, self.cols, self.pitch
         word = np.float64 if self.f64 else np.int64
-        lc = np.zeros(0, np.int64) if load_cells is None else np.asarray(load_cells, np.int64)
-        lw = np.zeros((steps, lc.size, L), np.int64) if load_words is None else np.asarray(load_words, np.int64)
-        if lw.shape != (steps, lc.size, L):
-            raise ValueError(f"load words have shape {lw.shape}, expected {(steps, lc.size, L)}")
-        tc = np.zeros(0, np.int64) if trace_cells is None else np.asarray(trace_cells, np.int64)
-        rows = steps // trace_every if trace_every > 0 else 0
-        tu = np.zeros((rows, L, tc.size), np.int64)
-        tw = np.zeros((rows, L, tc.size), np.int64)
-        check_load_cells(lc, p.n_cells)
+        lc, lw = load_arrays(load_cells, load_words, steps, L, p.n_cells)
+        tc, tu, tw = trace_buffers(trace_cells, trace_every, steps, L)
         if lc.size:
             last = lc.size - 1 - np.unique(lc[::-1], return_index=True)[1]     # last occurrence of each cell
             lc, lw = lc[last], np.ascontiguousarray(lw[:, last])
