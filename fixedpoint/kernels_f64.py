@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit, types
 from numba.extending import overload
 
-from fixedpoint.kernels import cast_word, fit_word
+from fixedpoint.kernels import cast_word, fit_word, round_shift
 from fixedpoint.modes import (
     EV_NONE, EV_SATURATED, EV_WRAPPED, FLOOR, HALF_AWAY, HALF_DOWN, HALF_UP, HALF_ZERO,
     SATURATE_SYM, TOWARD_ZERO, WRAP,
@@ -87,6 +87,12 @@ def fit_any(v, lo, hi, wbits, omode):
     raise TypeError("fit_any is resolved by numba; call fit_word or fit_f64 from Python")
 
 
+def rescale_any(raw, d, rmode):
+    """``cast_any`` without the fit: drop ``d`` fractional bits (any sign) with rounding, for a
+    caller that proved the result fits its word; for numba code only."""
+    raise TypeError("rescale_any is resolved by numba")
+
+
 @overload(cast_any, jit_options={"cache": True})
 def _cast_any(raw, d, lo, hi, wbits, rmode, omode):
     if isinstance(raw, types.Float):
@@ -99,3 +105,15 @@ def _fit_any(v, lo, hi, wbits, omode):
     if isinstance(v, types.Float):
         return lambda v, lo, hi, wbits, omode: fit_f64(v, lo, hi, wbits, omode)
     return lambda v, lo, hi, wbits, omode: fit_word(v, lo, hi, wbits, omode)
+
+
+@overload(rescale_any, jit_options={"cache": True})
+def _rescale_any(raw, d, rmode):
+    if isinstance(raw, types.Float):
+        def f64(raw, d, rmode):
+            return round_scaled(raw * 2.0 ** -d, raw < 0, rmode) if d > 0 else raw * 2.0 ** -d
+        return f64
+
+    def i64(raw, d, rmode):
+        return round_shift(raw, d, rmode) if d > 0 else raw << -d
+    return i64

@@ -108,15 +108,17 @@ def _large() -> Program:
 # seeded random programs (tests/randprog.py)
 
 def test_random_programs_cover_what_the_module_claims():
-    """The seeds below reach both integrators, every overflow mode, both column rules and both acc layouts."""
+    """The seeds below reach both integrators, every overflow mode, both column rules, both acc layouts
+    and both u-increment layouts (the fit of the rescaled w compiled in and out)."""
     seen = set()
     for prog in (p for s in DEFORMATION_SEEDS for p in _deformations(s)[0]):
         m = StencilModel(prog)
         assert m.f64 and not m.layout[0] and not m.layout[1]
         seen |= {prog.integrator, prog.formats.overflow, ("cols", grid_boundary(prog.nbr, prog.grid)["cols"]),
-                 ("acc_check", m.layout[2])}
+                 ("acc_check", m.layout[2]), ("du_check", m.layout[3])}
     assert {"symplectic_euler", "forward_euler", "saturate", "wrap", "saturate_sym", ("cols", "open"),
-            ("cols", "wrap"), ("acc_check", True), ("acc_check", False)} <= seen
+            ("cols", "wrap"), ("acc_check", True), ("acc_check", False), ("du_check", True),
+            ("du_check", False)} <= seen
     kinds = {_first_order(s)[0].integrator for s in FIRST_ORDER_SEEDS}
     assert kinds == {"chua_yang", "fsr"}
 
@@ -202,6 +204,30 @@ def test_accumulator_fit_is_dropped_only_when_no_sum_can_leave_the_range():
         flags.append(fit)
         if not fit:
             assert _worst_acc(prog) <= prog.formats.acc.max_raw
+    assert True in flags and False in flags
+
+
+def test_u_increment_fit_is_dropped_only_when_no_velocity_word_can_leave_the_state():
+    """layout[3] False claims every velocity word, rescaled to the state's fractional bits, fits the
+    state format: cast every velocity word (or, above 20 bits, the range ends and their neighbours:
+    the rescale is monotone) with the word kernel and count the events it reports."""
+    from fixedpoint.kernels import array_kernels
+    from fixedpoint.modes import overflow_code, rounding_code
+    progs = [_wide(), _large()] + [p for s in DEFORMATION_SEEDS for p in _deformations(s)[0]]
+    flags = []
+    for prog in progs:
+        fit = StencilModel(prog).layout[3]
+        flags.append(fit)
+        f = prog.formats
+        if f.vel.word_bits <= 20:
+            words = np.arange(f.vel.min_raw, f.vel.max_raw + 1, dtype=np.int64)
+        else:
+            words = np.array([f.vel.min_raw, f.vel.min_raw + 1, -1, 0, 1, f.vel.max_raw - 1, f.vel.max_raw], np.int64)
+        cast = array_kernels(rounding_code(f.rounding), overflow_code(f.overflow)).cast
+        _, n_sat, n_wrap = cast(words, f.vel.frac_bits - f.state.frac_bits, f.state.min_raw, f.state.max_raw,
+                                f.state.word_bits)
+        if not fit:
+            assert n_sat + n_wrap == 0, prog.formats
     assert True in flags and False in flags
 
 

@@ -20,6 +20,7 @@ Layout and measured speed: docs/fixed_point_model.md, docs/performance.md.
 """
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -30,7 +31,7 @@ from cnn_array.models.fixed import (
     _KINDS, KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, FixedModel, FixedState, load_arrays,
     trace_buffers,
 )
-from fixedpoint.kernels_f64 import EXACT_F64, cast_any, fit_any
+from fixedpoint.kernels_f64 import EXACT_F64, cast_any, fit_any, rescale_any
 from fixedpoint.modes import EV_NONE, overflow_code, rounding_code
 from templates.program import Program, grid_boundary
 
@@ -67,6 +68,56 @@ def _fill_halo(src, rrule, crule):
                 src[q, R + 1, c] = src[q, R, c]
 
 
+@njit(cache=True)
+def _pack(x, w, xs0, ws0, lo, hi, wlo, whi, narrow):
+    """Copy state words x, w (L, R * C) into the interiors of xs0, ws0 (L, R + 2, C + 2); returns
+    (flat index of a state word outside [lo, hi], of a w word outside [wlo, whi]), -1 if none.
+    ``narrow``: every word in range fits 32 bits, so the conversions go through int32 (AVX2 has
+    vector int32 <-> float64 conversions but none for int64)."""
+    L, R2, C2 = xs0.shape
+    R, C = R2 - 2, C2 - 2
+    bad_x = -1
+    bad_w = -1
+    for p in range(L):
+        for r in range(R):
+            xr, wr = x[p, r * C:(r + 1) * C], w[p, r * C:(r + 1) * C]
+            xd, wd = xs0[p, r + 1, 1:C + 1], ws0[p, r + 1, 1:C + 1]
+            n_bad = 0                     # counted branch-free (vectorises), located only if any
+            for c in range(C):
+                xd[c] = np.int32(xr[c]) if narrow else xr[c]
+                wd[c] = np.int32(wr[c]) if narrow else wr[c]
+                n_bad += (xr[c] < lo) | (xr[c] > hi) | (wr[c] < wlo) | (wr[c] > whi)
+            if n_bad:
+                for c in range(C):
+                    if bad_x < 0 and (xr[c] < lo or xr[c] > hi):
+                        bad_x = p * R * C + r * C + c
+                    if bad_w < 0 and (wr[c] < wlo or wr[c] > whi):
+                        bad_w = p * R * C + r * C + c
+    return bad_x, bad_w
+
+
+@njit(cache=True)
+def _unpack(xs, ws, x, w, ev_flat, ev_cell, second_order, narrow):
+    """Copy the interiors of xs, ws (L, R + 2, C + 2) back to x, w (L, R * C) (w for second-order
+    cells only), add the per-cell events ev_flat (compute range of the flat layout) to ev_cell and
+    clear ev_flat for the next call. ``narrow`` as in ``_pack``."""
+    L, R2, C2 = xs.shape
+    R, C = R2 - 2, C2 - 2
+    for r in range(R):
+        for p in range(L):
+            xr, xd = xs[p, r + 1, 1:C + 1], x[p, r * C:(r + 1) * C]
+            for c in range(C):
+                xd[c] = np.int64(np.int32(xr[c])) if narrow else np.int64(xr[c])
+            if second_order:
+                wr, wd = ws[p, r + 1, 1:C + 1], w[p, r * C:(r + 1) * C]
+                for c in range(C):
+                    wd[c] = np.int64(np.int32(wr[c])) if narrow else np.int64(wr[c])
+        er, ed = ev_flat[r * C2:r * C2 + C], ev_cell[r * C:(r + 1) * C]
+        for c in range(C):
+            ed[c] += er[c]
+            er[c] = 0
+
+
 @njit(cache=True, inline="always")
 def _out(v, one, kind):
     """The word a neighbour sees: the output y = f(x) of a Chua-Yang cell, else the state itself."""
@@ -74,13 +125,14 @@ def _out(v, one, kind):
 
 
 @njit(cache=True, inline="always")
-def _cell(b0, xo, wo, sc, kind, modes, c, acc_check):
+def _cell(b0, xo, wo, sc, kind, modes, c, checks):
     """New (x, w) words of one cell from its tap sum b0, old words and self coefficient; events.
 
     ``modes`` = (rounding, overflow, accumulator overflow) codes; ``c`` = the format constants of
-    ``_kernel`` (power-of-two alignments, drop amounts, ranges); ``acc_check`` False when the
-    caller proved no tap sum can leave the accumulator (the fit is compiled out).
+    ``_kernel`` (power-of-two alignments, drop amounts, ranges); ``checks`` = (accumulator fit, fit of the w -> u rescale): each False when the caller proved
+    it can never trigger (compiled out).
     """
+    acc_check, du_check = checks
     rmode, omode, acc_omode = modes
     sc_u, sc_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = c
     a = (b0 + sc * xo) * sc_u if kind >= 2 else b0 * sc_u + (sc * wo) * sc_w
@@ -93,7 +145,11 @@ def _cell(b0, xo, wo, sc, kind, modes, c, acc_check):
             nx = min(max(nx, -one), one)
         return nx, wo, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE)
     nw, e2 = cast_any(a, d, v_lo, v_hi, v_bits, rmode, omode)
-    du, e4 = cast_any(nw if kind == KIND_SYMPLECTIC else wo, dv, s_lo, s_hi, s_bits, rmode, omode)
+    e4 = EV_NONE
+    if du_check:
+        du, e4 = cast_any(nw if kind == KIND_SYMPLECTIC else wo, dv, s_lo, s_hi, s_bits, rmode, omode)
+    else:
+        du = rescale_any(nw if kind == KIND_SYMPLECTIC else wo, dv, rmode)
     nx, e3 = fit_any(xo + du, s_lo, s_hi, s_bits, omode)
     return nx, nw, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE) + np.int64((e3 | e4) != EV_NONE)
 
@@ -106,7 +162,7 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
     ``f64`` selects float64 words (exact under the bound the caller checked) or int64 words. The
     word formats are constants too: shift amounts and ranges fold into the code (4x faster than
     runtime parameters). ``layout`` = (per-cell self coefficients, a bias plane, accumulator fit
-    needed) removes branches and work a program does not need. One specialisation per chip
+    needed, fit of the u increment needed) removes branches and work a program does not need. One specialisation per chip
     arithmetic, cell kind, back end and layout.
 
     The closure holds plain values only and calls module-level helpers: numba's on-disk cache keys
@@ -116,7 +172,7 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
     """
     word = np.float64 if f64 else np.int64
     sc_u, sc_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = consts
-    has_self_plane, has_bias, acc_check = layout
+    has_self_plane, has_bias, acc_check, du_check = layout
     modes = (rmode, omode, acc_omode)
     # shifts as multiplies by powers of two (exact in both back ends; an int64 multiply by a
     # power-of-two constant compiles to the shift)
@@ -224,7 +280,7 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                     flagged = 0
                     for t in range(n):
                         nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]), scp[t] if has_self_plane else self_const,
-                                          kind, modes, c, acc_check)
+                                          kind, modes, c, (acc_check, du_check))
                         xnp[t] = nx
                         if kind < 2:
                             wnp[t] = nw
@@ -359,11 +415,16 @@ class StencilModel:
         # cells whose words a step leaves alone (fixed cells, halo columns), by block
         self.still_k = np.flatnonzero(~live).astype(np.int64)
         self.still_start = np.searchsorted(self.still_k, np.arange(0, M + self.block, self.block)).astype(np.int64)
+        self._xs = np.zeros((2,) + self.shape, word)       # padded state words of two steps (advance)
+        self._ws = np.zeros((2,) + self.shape, word)
+        self._xs_flat, self._ws_flat = self._xs.reshape(2, L, -1), self._ws.reshape(2, L, -1)
+        self._ev_flat = np.zeros(M, np.int64)                # events per cell of the compute range
+        self._narrow = max(f.state.word_bits, f.vel.word_bits) <= 32
         out = f.state if prog.kind == "first_order" else f.vel
         consts = (1 << self.sh_u, 1 << self.sh_w, f.acc.frac_bits - out.frac_bits, f.vel.frac_bits - f.state.frac_bits,
                   f.state.min_raw, f.state.max_raw, f.state.word_bits, f.vel.min_raw, f.vel.max_raw, f.vel.word_bits,
                   f.acc.min_raw, f.acc.max_raw, f.acc.word_bits, 1 << f.state.frac_bits)
-        self.layout = (has_self_plane, has_bias, acc_max > f.acc.max_raw)
+        self.layout = (has_self_plane, has_bias, acc_max > f.acc.max_raw, self._du_may_overflow())
         self._run = _kernel(_KINDS[prog.integrator], rounding_code(f.rounding), overflow_code(f.overflow),
                             overflow_code(f.acc_overflow), self.f64, consts, self.layout, self.parallel)
 
@@ -425,6 +486,16 @@ class StencilModel:
         worst = max(acc * 2.0 ** max(0, -d), w_max * 2.0 ** max(0, -dv))   # left shifts too
         return max(f.state.word_bits, f.vel.word_bits) <= 52 and worst < EXACT_F64, acc
 
+    def _du_may_overflow(self) -> bool:
+        """Whether a w word rescaled to the state's fractional bits (the u increment) can leave
+        the state format: False when the rescaled velocity range, rounded outward, fits it."""
+        f = self.prog.formats
+        if self.prog.kind == "first_order":
+            return False
+        dv = f.vel.frac_bits - f.state.frac_bits
+        lo = -f.state.max_raw if f.overflow == "saturate_sym" else f.state.min_raw
+        return math.floor(f.vel.min_raw / 2.0 ** dv) < lo or math.ceil(f.vel.max_raw / 2.0 ** dv) > f.state.max_raw
+
     @staticmethod
     def applicable(prog: Program) -> bool:
         """Whether the program can run on the stencil path."""
@@ -444,7 +515,6 @@ class StencilModel:
         """
         p, f, L = self.prog, self.prog.formats, self.prog.n_layers
         R, C, P = self.rows, self.cols, self.pitch
-        word = np.float64 if self.f64 else np.int64
         lc, lw = load_arrays(load_cells, load_words, steps, L, p.n_cells)
         tc, tu, tw = trace_buffers(trace_cells, trace_every, steps, L)
         if lc.size:
@@ -455,25 +525,25 @@ class StencilModel:
                                  "quantize forces with force_words")
         load_k = (lc // C + 1) * P + lc % C + 1 - (P + 1)
         load_coef = p.input_coef[lc].astype(np.int64) if p.kind == "second_order" else np.zeros(lc.size, np.int64)
-        for name, words, fmt in (("state", state.x, f.state), ("velocity", state.w, f.vel)):
-            if words.size and (words.min() < fmt.min_raw or words.max() > fmt.max_raw):
-                raise ValueError(f"stencil model: {name} words outside the {name} format {fmt}")
-        xs = np.zeros((2,) + self.shape, word)
-        xs[0, :, 1:R + 1, 1:C + 1] = state.x.reshape(L, R, C)
+        # the padded buffers persist between calls (no allocation or page faults per call); only
+        # their interiors are written here, the halo is completed by the boundary rules
+        xs, ws = self._xs, self._ws
+        bad_x, bad_w = _pack(state.x, state.w, xs[0], ws[0], f.state.min_raw, f.state.max_raw,
+                             f.vel.min_raw, f.vel.max_raw, self._narrow)
+        for name, bad, words, fmt in (("state", bad_x, state.x, f.state), ("velocity", bad_w, state.w, f.vel)):
+            if bad >= 0:
+                raise ValueError(f"stencil model: {name} word {int(words.flat[bad])} of layer {bad // p.n_cells}, "
+                                 f"cell {bad % p.n_cells} is outside the {name} format {fmt}")
         _fill_halo(xs[0], self.rrule, self.crule)
-        ws = np.zeros((2,) + self.shape, word)
-        ws[0, :, 1:R + 1, 1:C + 1] = state.w.reshape(L, R, C)
         ev = np.zeros(steps, np.int64)
-        ev_flat = np.zeros(R * P - 2, np.int64)
         self._run(steps, self.shape, self.block, self.pl_start, self.pl_streamed, self.pl_row, self.pl_q, self.pl_off,
-                  self.pl_value, self.planes, self.bn_dst, self.bn_q, self.bn_off, self.bn_row, self.self_plane, self.self_const, self.bias, self.live_mask, self.still_k,
-                  self.still_start, xs.reshape(2, L, -1), ws.reshape(2, L, -1), load_k, load_coef, lw, self.rrule,
-                  self.crule, ev, ev_flat, trace_every, (tc // C + 1) * P + tc % C + 1, tu, tw)
-        state.x[...] = xs[steps & 1, :, 1:R + 1, 1:C + 1].reshape(state.x.shape)
-        if p.kind == "second_order":      # first-order cells have no w: kept as given
-            state.w[...] = ws[steps & 1, :, 1:R + 1, 1:C + 1].reshape(state.w.shape)
-        pad = np.zeros(P + 1, np.int64)
-        state.events_per_cell += np.concatenate([pad, ev_flat, pad]).reshape(R + 2, P)[1:R + 1, 1:C + 1].ravel()
+                  self.pl_value, self.planes, self.bn_dst, self.bn_q, self.bn_off, self.bn_row, self.self_plane,
+                  self.self_const, self.bias, self.live_mask, self.still_k, self.still_start, self._xs_flat,
+                  self._ws_flat, load_k, load_coef, lw, self.rrule, self.crule, ev, self._ev_flat, trace_every,
+                  (tc // C + 1) * P + tc % C + 1, tu, tw)
+        # first-order cells have no w: kept as given
+        _unpack(xs[steps & 1], ws[steps & 1], state.x, state.w, self._ev_flat, state.events_per_cell,
+                p.kind == "second_order", self._narrow)
         state.steps += steps
         state.events_per_step.extend(ev.tolist())
         return tu, tw
