@@ -231,6 +231,18 @@ def test_u_increment_fit_is_dropped_only_when_no_velocity_word_can_leave_the_sta
     assert True in flags and False in flags
 
 
+def test_bias_plane_with_bundles_matches():
+    """A per-cell bias plane on a fully coupled net: the accumulators start from the bias and the
+    bundles add to them (without a bias the first bundle sets them instead)."""
+    base = next(p for p in _deformations(3001)[0] if len(StencilModel(p).bn_dst))
+    rng = np.random.default_rng(11)
+    prog = dataclasses.replace(base, bias=rng.integers(-2 ** 12, 2 ** 12, size=base.bias.shape).astype(base.bias.dtype))
+    m = StencilModel(prog)
+    assert m.layout[1] and len(m.bn_dst) and m.bn_set.any()
+    x0, w0 = random_state(rng, prog)
+    _compare(prog, 30, x0=x0, w0=w0)
+
+
 def test_large_net_runs_the_parallel_kernel():
     prog = _large()
     assert prog.n_cells >= stencil.PARALLEL_CELLS

@@ -41,47 +41,47 @@ BLOCK = 1024                        # about this many flat words per block: its 
 
 
 @njit(cache=True)
-def _fill_halo(src, rrule, crule):
-    """Complete the one-cell halo of src (L, R+2, C+2) by the row/column rules (0 open, 1 wrap, 2 rep)."""
-    L, R2, C2 = src.shape
-    R, C = R2 - 2, C2 - 2
-    for q in range(L):
-        for r in range(1, R + 1):
+def _fill_halo(src, R, C, rrule, crule):
+    """Complete the one-cell halo of the padded layers src (L, >= (R + 2) * (C + 2)), row pitch
+    C + 2, by the row/column rules (0 open, 1 wrap, 2 replicate)."""
+    P = C + 2
+    for q in range(src.shape[0]):
+        s = src[q]
+        for r in range(P, (R + 1) * P, P):
             if crule == 0:
-                src[q, r, 0] = 0
-                src[q, r, C + 1] = 0
+                s[r] = 0
+                s[r + C + 1] = 0
             elif crule == 1:
-                src[q, r, 0] = src[q, r, C]
-                src[q, r, C + 1] = src[q, r, 1]
+                s[r] = s[r + C]
+                s[r + C + 1] = s[r + 1]
             else:
-                src[q, r, 0] = src[q, r, 1]
-                src[q, r, C + 1] = src[q, r, C]
-        for c in range(C2):
+                s[r] = s[r + 1]
+                s[r + C + 1] = s[r + C]
+        for c in range(P):
             if rrule == 0:
-                src[q, 0, c] = 0
-                src[q, R + 1, c] = 0
+                s[c] = 0
+                s[(R + 1) * P + c] = 0
             elif rrule == 1:
-                src[q, 0, c] = src[q, R, c]
-                src[q, R + 1, c] = src[q, 1, c]
+                s[c] = s[R * P + c]
+                s[(R + 1) * P + c] = s[P + c]
             else:
-                src[q, 0, c] = src[q, 1, c]
-                src[q, R + 1, c] = src[q, R, c]
+                s[c] = s[P + c]
+                s[(R + 1) * P + c] = s[R * P + c]
 
 
 @njit(cache=True)
-def _pack(x, w, xs0, ws0, lo, hi, wlo, whi, narrow):
-    """Copy state words x, w (L, R * C) into the interiors of xs0, ws0 (L, R + 2, C + 2); returns
-    (flat index of a state word outside [lo, hi], of a w word outside [wlo, whi]), -1 if none.
-    ``narrow``: every word in range fits 32 bits, so the conversions go through int32 (AVX2 has
-    vector int32 <-> float64 conversions but none for int64)."""
-    L, R2, C2 = xs0.shape
-    R, C = R2 - 2, C2 - 2
+def _pack(x, w, xs0, ws0, R, C, lo, hi, wlo, whi, narrow):
+    """Copy state words x, w (L, R * C) into the interiors of the padded layers xs0, ws0 (row
+    pitch C + 2); returns (flat index of a state word outside [lo, hi], of a w word outside
+    [wlo, whi]), -1 if none. ``narrow``: every word in range fits 32 bits, so the conversions go
+    through int32 (AVX2 has vector int32 <-> float64 conversions but none for int64)."""
+    P = C + 2
     bad_x = -1
     bad_w = -1
-    for p in range(L):
+    for p in range(x.shape[0]):
         for r in range(R):
             xr, wr = x[p, r * C:(r + 1) * C], w[p, r * C:(r + 1) * C]
-            xd, wd = xs0[p, r + 1, 1:C + 1], ws0[p, r + 1, 1:C + 1]
+            xd, wd = xs0[p, (r + 1) * P + 1:(r + 1) * P + C + 1], ws0[p, (r + 1) * P + 1:(r + 1) * P + C + 1]
             n_bad = 0                     # counted branch-free (vectorises), located only if any
             for c in range(C):
                 xd[c] = np.int32(xr[c]) if narrow else xr[c]
@@ -97,22 +97,22 @@ def _pack(x, w, xs0, ws0, lo, hi, wlo, whi, narrow):
 
 
 @njit(cache=True)
-def _unpack(xs, ws, x, w, ev_flat, ev_cell, second_order, narrow):
-    """Copy the interiors of xs, ws (L, R + 2, C + 2) back to x, w (L, R * C) (w for second-order
+def _unpack(xs, ws, x, w, R, C, ev_flat, ev_cell, second_order, narrow):
+    """Copy the interiors of the padded layers xs, ws back to x, w (L, R * C) (w for second-order
     cells only), add the per-cell events ev_flat (compute range of the flat layout) to ev_cell and
     clear ev_flat for the next call. ``narrow`` as in ``_pack``."""
-    L, R2, C2 = xs.shape
-    R, C = R2 - 2, C2 - 2
+    P = C + 2
     for r in range(R):
-        for p in range(L):
-            xr, xd = xs[p, r + 1, 1:C + 1], x[p, r * C:(r + 1) * C]
+        i = (r + 1) * P + 1
+        for p in range(x.shape[0]):
+            xr, xd = xs[p, i:i + C], x[p, r * C:(r + 1) * C]
             for c in range(C):
                 xd[c] = np.int64(np.int32(xr[c])) if narrow else np.int64(xr[c])
             if second_order:
-                wr, wd = ws[p, r + 1, 1:C + 1], w[p, r * C:(r + 1) * C]
+                wr, wd = ws[p, i:i + C], w[p, r * C:(r + 1) * C]
                 for c in range(C):
                     wd[c] = np.int64(np.int32(wr[c])) if narrow else np.int64(wr[c])
-        er, ed = ev_flat[r * C2:r * C2 + C], ev_cell[r * C:(r + 1) * C]
+        er, ed = ev_flat[r * P:r * P + C], ev_cell[r * C:(r + 1) * C]
         for c in range(C):
             ed[c] += er[c]
             er[c] = 0
@@ -174,6 +174,7 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
     sc_u, sc_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = consts
     has_self_plane, has_bias, acc_check, du_check = layout
     modes = (rmode, omode, acc_omode)
+    checks = (acc_check, du_check)
     # shifts as multiplies by powers of two (exact in both back ends; an int64 multiply by a
     # power-of-two constant compiles to the shift)
     c = (word(sc_u), word(sc_w), d, dv, word(s_lo), word(s_hi), s_bits, word(v_lo), word(v_hi), v_bits,
@@ -182,7 +183,7 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
 
     @njit(cache=True, parallel=parallel, fastmath={"contract"} if f64 else False)
     def run(steps, shape, blk, pl_start, pl_streamed, pl_row, pl_q, pl_off, pl_value, planes, bn_dst, bn_q, bn_off,
-            bn_row, self_plane, self_const, bias, live_mask, still_k, still_start, xs, ws, load_k, load_coef,
+            bn_row, bn_set, lay_set, self_plane, self_const, bias, live_mask, still_k, still_start, xs, ws, load_k, load_coef,
             load_words, rrule, crule, ev_step, ev_flat, trace_every, trace_k, trace_u, trace_w):
         # numba's on-disk cache keys a closure on its cell values but not on decorator flags: the
         # reference makes ``parallel`` a cell, so the serial and parallel variants do not collide
@@ -204,12 +205,11 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                 n = min(blk, M - k0)
                 o = k0 + P + 1
                 acc = np.empty((L, n), dtype=word)
-                eb = np.empty(n, dtype=np.int64)      # events of each cell of the block, this layer
                 blk_ev = 0
                 for p in range(L):
                     if has_bias:
                         acc[p, :] = bias[p, k0:k0 + n]
-                    else:
+                    elif not lay_set[p]:
                         acc[p, :] = 0
                 # bundles: 3 source words (layer, offset) feed 3 destination layers, 9 planes in
                 # one pass: each source word is loaded once for three taps and each accumulator
@@ -230,14 +230,24 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                     c20 = planes[bn_row[u, 2, 0], k0:k0 + n]
                     c21 = planes[bn_row[u, 2, 1], k0:k0 + n]
                     c22 = planes[bn_row[u, 2, 2], k0:k0 + n]
-                    for t in range(n):
-                        y0 = _out(word(x0[t]), one, kind)
-                        y1 = _out(word(x1[t]), one, kind)
-                        y2 = _out(word(x2[t]), one, kind)
-                        # left to right: with contraction each product is one fused multiply-add
-                        a0[t] = a0[t] + word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
-                        a1[t] = a1[t] + word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
-                        a2[t] = a2[t] + word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
+                    if bn_set[u] and not has_bias:
+                        # the first bundle into these layers sets their accumulators (no zeroing pass)
+                        for t in range(n):
+                            y0 = _out(word(x0[t]), one, kind)
+                            y1 = _out(word(x1[t]), one, kind)
+                            y2 = _out(word(x2[t]), one, kind)
+                            a0[t] = word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
+                            a1[t] = word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
+                            a2[t] = word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
+                    else:
+                        for t in range(n):
+                            y0 = _out(word(x0[t]), one, kind)
+                            y1 = _out(word(x1[t]), one, kind)
+                            y2 = _out(word(x2[t]), one, kind)
+                            # left to right: with contraction each product is one fused multiply-add
+                            a0[t] = a0[t] + word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
+                            a1[t] = a1[t] + word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
+                            a2[t] = a2[t] + word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
                 for p in range(L):
                     ap = acc[p]
                     # the other streamed planes three at a time, then space-invariant taps (registers)
@@ -280,11 +290,10 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                     flagged = 0
                     for t in range(n):
                         nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]), scp[t] if has_self_plane else self_const,
-                                          kind, modes, c, (acc_check, du_check))
+                                          kind, modes, c, checks)
                         xnp[t] = nx
                         if kind < 2:
                             wnp[t] = nw
-                        eb[t] = e
                         flagged += e
                     for f in range(still_start[b], still_start[b + 1]):
                         t = still_k[f] - k0
@@ -292,14 +301,17 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                         if kind < 2:
                             wnp[t] = wp[t]
                     if flagged:
+                        # rare: the block has events; recount them per live cell from the same
+                        # inputs (the old words and the tap sums are still there)
                         lm = live_mask[k0:k0 + n]
                         evb = ev_flat[k0:k0 + n]
                         for t in range(n):
-                            e = eb[t] & lm[t]
+                            e = _cell(ap[t], word(xp[t]), word(wp[t]), scp[t] if has_self_plane else self_const,
+                                      kind, modes, c, checks)[2] & lm[t]
                             evb[t] += e
                             blk_ev += e
                 ev_blk[b] = blk_ev
-            _fill_halo(xn.reshape(shape), rrule, crule)
+            _fill_halo(xn, R2 - 2, P - 2, rrule, crule)
             ev_step[k] = ev_blk.sum()
             if trace_every > 0 and (k + 1) % trace_every == 0:        # as fixed.record_trace
                 row = (k + 1) // trace_every - 1
@@ -388,6 +400,15 @@ class StencilModel:
         self.bn_off = np.array([[k[1] for k in keys] for dst, keys in bundles], np.int64).reshape(-1, 3)
         self.bn_row = np.array([[[row[id(groups[k][p])] for k in keys] for p in dst] for dst, keys in bundles],
                                np.int64).reshape(-1, 3, 3)
+        # a bundle whose three layers no earlier bundle feeds sets their accumulators instead of
+        # adding to zeros (without a bias plane); those layers skip the zeroing pass
+        self.bn_set = np.zeros(len(bundles), np.bool_)
+        self.lay_set = np.zeros(L, np.bool_)
+        fed = set()
+        for u, (dst, keys) in enumerate(bundles):
+            self.bn_set[u] = not fed & set(dst)
+            self.lay_set[list(dst)] = self.lay_set[list(dst)] | self.bn_set[u]
+            fed |= set(dst)
         self.pl_p = np.array([t[0] for t in rest], np.int64)
         self.pl_scalar = np.array([t[1] for t in rest], np.bool_)
         self.pl_start = np.searchsorted(self.pl_p, np.arange(L + 1)).astype(np.int64)
@@ -415,9 +436,9 @@ class StencilModel:
         # cells whose words a step leaves alone (fixed cells, halo columns), by block
         self.still_k = np.flatnonzero(~live).astype(np.int64)
         self.still_start = np.searchsorted(self.still_k, np.arange(0, M + self.block, self.block)).astype(np.int64)
-        self._xs = np.zeros((2,) + self.shape, word)       # padded state words of two steps (advance)
-        self._ws = np.zeros((2,) + self.shape, word)
-        self._xs_flat, self._ws_flat = self._xs.reshape(2, L, -1), self._ws.reshape(2, L, -1)
+        # padded state words of two steps (advance), one flat array per layer
+        self._xs = np.zeros((2, L, (R + 2) * P), word)
+        self._ws = np.zeros((2, L, (R + 2) * P), word)
         self._ev_flat = np.zeros(M, np.int64)                # events per cell of the compute range
         self._narrow = max(f.state.word_bits, f.vel.word_bits) <= 32
         out = f.state if prog.kind == "first_order" else f.vel
@@ -528,21 +549,22 @@ class StencilModel:
         # the padded buffers persist between calls (no allocation or page faults per call); only
         # their interiors are written here, the halo is completed by the boundary rules
         xs, ws = self._xs, self._ws
-        bad_x, bad_w = _pack(state.x, state.w, xs[0], ws[0], f.state.min_raw, f.state.max_raw,
+        bad_x, bad_w = _pack(state.x, state.w, xs[0], ws[0], R, C, f.state.min_raw, f.state.max_raw,
                              f.vel.min_raw, f.vel.max_raw, self._narrow)
         for name, bad, words, fmt in (("state", bad_x, state.x, f.state), ("velocity", bad_w, state.w, f.vel)):
             if bad >= 0:
                 raise ValueError(f"stencil model: {name} word {int(words.flat[bad])} of layer {bad // p.n_cells}, "
                                  f"cell {bad % p.n_cells} is outside the {name} format {fmt}")
-        _fill_halo(xs[0], self.rrule, self.crule)
+        _fill_halo(xs[0], R, C, self.rrule, self.crule)
         ev = np.zeros(steps, np.int64)
         self._run(steps, self.shape, self.block, self.pl_start, self.pl_streamed, self.pl_row, self.pl_q, self.pl_off,
-                  self.pl_value, self.planes, self.bn_dst, self.bn_q, self.bn_off, self.bn_row, self.self_plane,
-                  self.self_const, self.bias, self.live_mask, self.still_k, self.still_start, self._xs_flat,
-                  self._ws_flat, load_k, load_coef, lw, self.rrule, self.crule, ev, self._ev_flat, trace_every,
-                  (tc // C + 1) * P + tc % C + 1, tu, tw)
+                  self.pl_value, self.planes, self.bn_dst, self.bn_q, self.bn_off, self.bn_row, self.bn_set,
+                  self.lay_set, self.self_plane,
+                  self.self_const, self.bias, self.live_mask, self.still_k, self.still_start, xs, ws, load_k,
+                  load_coef, lw, self.rrule, self.crule, ev, self._ev_flat, trace_every, (tc // C + 1) * P + tc % C + 1,
+                  tu, tw)
         # first-order cells have no w: kept as given
-        _unpack(xs[steps & 1], ws[steps & 1], state.x, state.w, self._ev_flat, state.events_per_cell,
+        _unpack(xs[steps & 1], ws[steps & 1], state.x, state.w, R, C, self._ev_flat, state.events_per_cell,
                 p.kind == "second_order", self._narrow)
         state.steps += steps
         state.events_per_step.extend(ev.tolist())
