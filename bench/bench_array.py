@@ -116,8 +116,11 @@ def run(quick: bool = False) -> Results:
         m = StencilModel(prog)
         x0 = quantize(img.ravel(), prog.formats.state) if prog.kind == "first_order" else None
         st = m.initial(x0)
-        steps = 20 if prog.n_cells > 10000 else 500
+        # a call runs many steps, as a run does: the per-call set-up (state words into the padded
+        # layout and back) is timed on its own
+        steps = 100 if prog.n_cells > 10000 else 500
         t_ours = median_time(lambda: m.advance(st, steps), repeat=7) / steps
+        t_call = median_time(lambda: m.advance(st, 0), repeat=7, min_time=0.01)
         step, nnz = _scipy_step(prog)
         t_sp = median_time(step, repeat=7, min_time=0.02)
         threads = cores if m.parallel else 1
@@ -126,6 +129,7 @@ def run(quick: bool = False) -> Results:
         roof = max(traffic / bw, m.macs_per_step() / (peak * threads / cores))
         res.add(f"step_s.{key}", t_ours, "s", f"fixed point, {prog.n_cells} cells x {prog.n_layers} layers, "
                 f"{threads} thread(s)")
+        res.add(f"call_overhead_s.{key}", t_call, "s", "advance() set-up and tear-down, not in step_s")
         res.add(f"scipy_sparse_step_s.{key}", t_sp, "s", f"float64 CSR, {nnz} nnz")
         res.add(f"speedup_vs_scipy_sparse.{key}", t_sp / t_ours, "x", "target >= 5")
         res.add(f"bytes_per_step.{key}", traffic, "B", f"planes {m.planes.dtype}, state float64")

@@ -17,6 +17,7 @@ from cnn_array.chips import load_chip, names as chip_names
 from cnn_array.haptic_bridge import (H_POLICIES, READBACKS, ChipDeformationModel, EllipsoidFamily,
                                      largest_stable_coupling, model_timing, scene_trajectory)
 from cnn_array.models.fixed import FixedModel
+from cnn_array.models.stencil import fixed_model
 from haptics.coupling import VirtualCoupling
 from haptics.devices import load_device
 from haptics.latency import LatencyModel
@@ -70,13 +71,16 @@ def run(quick: bool = False) -> Results:
     res.add(f"step_s.{n}", step["fixed"], "s", "model.step alone (5 chip steps), fixed point")
     res.add(f"float.step_s.{n}", step["float"], "s", "baseline: float discrete")
     res.add(f"fixed_vs_float_step_ratio.{n}", step["fixed"] / step["float"], "x")
-    raw = FixedModel(models["fixed"].prog)
-    words = np.repeat(raw.force_words(force[[vertex]])[None], 5, axis=0)
+    # the model the bridge runs (the stencil path on this grid) alone, and the CSR model beside it
+    words = np.repeat(FixedModel(models["fixed"].prog).force_words(force[[vertex]])[None], 5, axis=0)
     cells = np.array([vertex], np.int64)
-    st = raw.initial()
-    direct = median_time(lambda: raw.advance(st, 5, cells, words), repeat=9, min_time=0.05)
-    res.add(f"advance_s.{n}", direct, "s", "baseline: FixedModel.advance alone, same 5 steps and words")
-    res.add(f"bridge_overhead_s.{n}", step["fixed"] - direct, "s", "step() - advance(): gather, quantize, SI state")
+    direct = {}
+    for tag, raw in (("", fixed_model(models["fixed"].prog)), ("csr_", FixedModel(models["fixed"].prog))):
+        st = raw.initial()
+        direct[tag] = median_time(lambda raw=raw, st=st: raw.advance(st, 5, cells, words), repeat=9, min_time=0.05)
+        res.add(f"{tag}advance_s.{n}", direct[tag], "s", f"{type(raw).__name__}.advance alone, same 5 steps and words")
+    res.add(f"stencil_vs_csr_advance_ratio.{n}", direct["csr_"] / direct[""], "x", "CSR time / stencil time")
+    res.add(f"bridge_overhead_s.{n}", step["fixed"] - direct[""], "s", "step() - advance(): gather, quantize, SI state")
     sim = loops["fixed"].run_simulated(ticks).summary()
     res.add(f"simulated_p99_tick_s.{n}", sim["p99_s"], "s", "run_simulated (not paced), fixed point")
 

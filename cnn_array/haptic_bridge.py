@@ -6,7 +6,9 @@ model's closed form, and the scaling of the tick with the net size.
 with the (n, 3) force (N) held over the tick on the cells whose rows are non-zero (the contact cell:
 it may move between ticks). In fixed point the force is quantized into input words exactly as
 ``FixedModel.force_words`` does (same rounding kernel, without its per-call array overhead), so a
-run through the bridge is bit-identical to ``FixedModel.advance`` fed the same words.
+run through the bridge is bit-identical to ``FixedModel.advance`` fed the same words. Grid programs
+(every shipped scene) run on the stencil path (``fixed_model``: same words, 2.5x less host time
+per tick on fig3-ellipsoid, docs/performance.md), general meshes on the CSR model.
 
 ``chip_timing`` fills ``haptics.latency.ChipTiming`` from ``cnn_array.microarch``:
 
@@ -38,7 +40,7 @@ from numba import njit
 
 from cnn_array.chips import Chip, load_chip
 from cnn_array.microarch import MicroArch, readback_cycles, step_cycles
-from cnn_array.models.fixed import FixedModel
+from cnn_array.models.stencil import fixed_model
 from cnn_array.models.float_discrete import FloatModel
 from cnn_array.runner import build_template, check_stability, make_program
 from cnn_array.scene import Scene, load_scene
@@ -126,7 +128,7 @@ class ChipDeformationModel:
     Args:
         prog: a second-order chip program (``cnn_array.runner.make_program``).
         rest: (n, 3) rest positions, m (``Template.rest``).
-        arithmetic: ``"fixed"`` (``FixedModel``, bit-exact words) or ``"float"`` (``FloatModel``:
+        arithmetic: ``"fixed"`` (``fixed_model``: bit-exact words) or ``"float"`` (``FloatModel``:
             the same folded coefficients and integrator in float64, the comparison baseline).
         faces: optional (m, 3) triangles (CCW from outside) for the loop's contact query.
 
@@ -156,7 +158,7 @@ class ChipDeformationModel:
         self._vals = np.zeros(n * L)
         self._steps_of: dict[float, int] = {}
         if arithmetic == "fixed":
-            self._fm = FixedModel(prog)
+            self._fm = fixed_model(prog)
             f = prog.formats
             self._q = (float(prog.f_scale), f.state.frac_bits, f.state.min_raw, f.state.max_raw,
                        f.state.word_bits, rounding_code(f.rounding))

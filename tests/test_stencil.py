@@ -333,13 +333,14 @@ def test_extreme_load_words_pass_and_out_of_range_ones_are_refused():
         assert st.steps == 0 and not st.x.any()          # refused before any step ran
 
 
-def test_load_word_one_above_the_state_range_is_refused():
+@pytest.mark.parametrize("cells", [[30, 31], [30]])
+def test_load_word_one_above_the_state_range_is_refused(cells):
     prog = _wide()
     m = StencilModel(prog)
-    words = np.zeros((2, 2, 3), np.int64)
-    words[0, 0, 0] = prog.formats.state.max_raw + 1
+    words = np.zeros((2, len(cells), 3), np.int64)
+    words[1, -1, 2] = prog.formats.state.max_raw + 1
     with pytest.raises(ValueError, match="input word"):
-        m.advance(m.initial(), 2, np.array([30, 31]), words)
+        m.advance(m.initial(), 2, np.array(cells), words)
 
 
 def test_load_cells_outside_the_program_are_refused_by_both_models():

@@ -70,10 +70,10 @@ def _fill_halo(src, R, C, rrule, crule):
 
 
 @njit(cache=True)
-def _pack(x, w, xs0, ws0, R, C, lo, hi, wlo, whi, narrow):
+def _pack(x, w, xs0, ws0, R, C, lo, hi, wlo, whi, narrow, load_words):
     """Copy state words x, w (L, R * C) into the interiors of the padded layers xs0, ws0 (row
     pitch C + 2); returns (flat index of a state word outside [lo, hi], of a w word outside
-    [wlo, whi]), -1 if none. ``narrow``: every word in range fits 32 bits, so the conversions go
+    [wlo, whi]), -1 if none, and whether an input word of ``load_words`` is outside [lo, hi]. ``narrow``: every word in range fits 32 bits, so the conversions go
     through int32 (AVX2 has vector int32 <-> float64 conversions but none for int64)."""
     P = C + 2
     bad_x = -1
@@ -93,7 +93,11 @@ def _pack(x, w, xs0, ws0, R, C, lo, hi, wlo, whi, narrow):
                         bad_x = p * R * C + r * C + c
                     if bad_w < 0 and (wr[c] < wlo or wr[c] > whi):
                         bad_w = p * R * C + r * C + c
-    return bad_x, bad_w
+    lw = load_words.ravel()
+    bad_in = False
+    for i in range(lw.size):
+        bad_in |= (lw[i] < lo) | (lw[i] > hi)
+    return bad_x, bad_w, bad_in
 
 
 @njit(cache=True)
@@ -441,6 +445,8 @@ class StencilModel:
         self._ws = np.zeros((2, L, (R + 2) * P), word)
         self._ev_flat = np.zeros(M, np.int64)                # events per cell of the compute range
         self._narrow = max(f.state.word_bits, f.vel.word_bits) <= 32
+        self._load_key: bytes | None = None
+        self._load_cache: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         out = f.state if prog.kind == "first_order" else f.vel
         consts = (1 << self.sh_u, 1 << self.sh_w, f.acc.frac_bits - out.frac_bits, f.vel.frac_bits - f.state.frac_bits,
                   f.state.min_raw, f.state.max_raw, f.state.word_bits, f.vel.min_raw, f.vel.max_raw, f.vel.word_bits,
@@ -459,9 +465,9 @@ class StencilModel:
         return words + 2 * state * L * M * 8
 
     def macs_per_step(self) -> int:
-        """Multiply-accumulates a step performs: every tap plane over the compute range, plus the
-        self term of each cell."""
-        return (self.n_taps + self.prog.n_layers) * self.planes.shape[1]
+        """Multiply-accumulates a step needs: every tap of every cell of the grid, plus the self
+        term of each cell (the halo columns the loop also computes, and discards, are not counted)."""
+        return (self.n_taps + self.prog.n_layers) * self.prog.n_cells
 
     @property
     def sh_u(self) -> int:
@@ -526,6 +532,18 @@ class StencilModel:
     initial = FixedModel.initial
     force_words = FixedModel.force_words
 
+    def _load_index(self, lc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(compute-range index, input coefficient) of each loaded cell; the last answer is kept
+        (a haptic loop loads the same contact cell tick after tick)."""
+        key = lc.tobytes()
+        if self._load_key != key:
+            C, P = self.cols, self.pitch
+            k = (lc // C + 1) * P + lc % C + 1 - (P + 1)
+            coef = self.prog.input_coef[lc].astype(np.int64) if self.prog.kind == "second_order" \
+                else np.zeros(lc.size, np.int64)
+            self._load_key, self._load_cache = key, (k, coef)
+        return self._load_cache
+
     def advance(self, state: FixedState, steps: int, load_cells: np.ndarray | None = None,
                 load_words: np.ndarray | None = None, trace_every: int = 0,
                 trace_cells: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -538,19 +556,19 @@ class StencilModel:
         R, C, P = self.rows, self.cols, self.pitch
         lc, lw = load_arrays(load_cells, load_words, steps, L, p.n_cells)
         tc, tu, tw = trace_buffers(trace_cells, trace_every, steps, L)
-        if lc.size:
+        if lc.size > 1:
             last = lc.size - 1 - np.unique(lc[::-1], return_index=True)[1]     # last occurrence of each cell
-            lc, lw = lc[last], np.ascontiguousarray(lw[:, last])
-            if lw.size and (lw.min() < f.state.min_raw or lw.max() > f.state.max_raw):
-                raise ValueError(f"stencil model: input words outside the state format {f.state}; "
-                                 "quantize forces with force_words")
-        load_k = (lc // C + 1) * P + lc % C + 1 - (P + 1)
-        load_coef = p.input_coef[lc].astype(np.int64) if p.kind == "second_order" else np.zeros(lc.size, np.int64)
+            lc, lw = lc[last], lw[:, last]
+        lw = np.ascontiguousarray(lw)           # one kernel specialisation whatever the caller passed
+        load_k, load_coef = self._load_index(lc)
         # the padded buffers persist between calls (no allocation or page faults per call); only
         # their interiors are written here, the halo is completed by the boundary rules
         xs, ws = self._xs, self._ws
-        bad_x, bad_w = _pack(state.x, state.w, xs[0], ws[0], R, C, f.state.min_raw, f.state.max_raw,
-                             f.vel.min_raw, f.vel.max_raw, self._narrow)
+        bad_x, bad_w, bad_in = _pack(state.x, state.w, xs[0], ws[0], R, C, f.state.min_raw, f.state.max_raw,
+                                     f.vel.min_raw, f.vel.max_raw, self._narrow, lw)
+        if bad_in:
+            raise ValueError(f"stencil model: input words outside the state format {f.state}; "
+                             "quantize forces with force_words")
         for name, bad, words, fmt in (("state", bad_x, state.x, f.state), ("velocity", bad_w, state.w, f.vel)):
             if bad >= 0:
                 raise ValueError(f"stencil model: {name} word {int(words.flat[bad])} of layer {bad // p.n_cells}, "
@@ -561,8 +579,8 @@ class StencilModel:
                   self.pl_value, self.planes, self.bn_dst, self.bn_q, self.bn_off, self.bn_row, self.bn_set,
                   self.lay_set, self.self_plane,
                   self.self_const, self.bias, self.live_mask, self.still_k, self.still_start, xs, ws, load_k,
-                  load_coef, lw, self.rrule, self.crule, ev, self._ev_flat, trace_every, (tc // C + 1) * P + tc % C + 1,
-                  tu, tw)
+                  load_coef, lw, self.rrule, self.crule, ev, self._ev_flat, trace_every,
+                  (tc // C + 1) * P + tc % C + 1 if tc.size else tc, tu, tw)
         # first-order cells have no w: kept as given
         _unpack(xs[steps & 1], ws[steps & 1], state.x, state.w, R, C, self._ev_flat, state.events_per_cell,
                 p.kind == "second_order", self._narrow)
