@@ -243,6 +243,53 @@ def test_bias_plane_with_bundles_matches():
     _compare(prog, 30, x0=x0, w0=w0)
 
 
+def _with_fixed_rows(prog: Program, top: int, bottom: int, extra=()) -> Program:
+    """``prog`` with its first ``top`` and last ``bottom`` grid rows fixed (plus cells ``extra``)."""
+    R, C = prog.grid
+    fixed = np.zeros((R, C), bool)
+    fixed[:top] = True
+    fixed[R - bottom:] = True
+    fixed = fixed.ravel()
+    fixed[list(extra)] = True
+    return dataclasses.replace(prog, fixed=fixed)
+
+
+def test_fixed_rows_at_the_ends_are_left_out_and_match():
+    """Whole fixed rows at either end leave the compute range; the words, events and traces still
+    equal the CSR model's, over split calls and with the fixed cells holding non-zero words."""
+    base = _wide()
+    R, C = base.grid
+    prog = _with_fixed_rows(base, 2, 1, extra=[3 * C + 4])
+    m = StencilModel(prog)
+    assert m.rows_run == (2, R - 1) and m.span == (2 * m.pitch, (R - 2) * m.pitch + C)
+    x0, w0 = random_state(np.random.default_rng(5), prog)
+    _compare(prog, 21, x0=x0, w0=w0, split=7)
+
+
+def test_a_new_state_on_the_same_model_sees_its_own_fixed_rows():
+    """The rows left out are written by no step: each call must take them from the state it is
+    given, not from the buffer of an earlier call (odd step counts leave the result in buffer 1)."""
+    prog = _with_fixed_rows(_wide(), 2, 2)
+    sm = StencilModel(prog)
+    rng = np.random.default_rng(6)
+    sm.advance(sm.initial(*random_state(rng, prog)), 3)
+    x0, w0 = random_state(rng, prog)
+    a, b = FixedModel(prog).initial(x0, w0), sm.initial(x0, w0)
+    FixedModel(prog).advance(a, 4)
+    sm.advance(b, 4)
+    assert np.array_equal(b.x, a.x) and np.array_equal(b.w, a.w)
+
+
+def test_an_all_fixed_net_runs_no_block_and_keeps_its_words():
+    prog = _with_fixed_rows(_wide(), _wide().grid[0], 0)
+    m = StencilModel(prog)
+    assert m.span == (0, 0)
+    x0, w0 = random_state(np.random.default_rng(7), prog)
+    st = m.initial(x0, w0)
+    m.advance(st, 5)
+    assert np.array_equal(st.x, x0) and np.array_equal(st.w, w0) and st.events_per_step == [0] * 5
+
+
 def test_large_net_runs_the_parallel_kernel():
     prog = _large()
     assert prog.n_cells >= stencil.PARALLEL_CELLS

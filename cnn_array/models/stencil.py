@@ -70,9 +70,9 @@ def _fill_halo(src, R, C, rrule, crule):
 
 
 @njit(cache=True)
-def _pack(x, w, xs0, ws0, R, C, lo, hi, wlo, whi, narrow, load_words):
-    """Copy state words x, w (L, R * C) into the interiors of the padded layers xs0, ws0 (row
-    pitch C + 2); returns (flat index of a state word outside [lo, hi], of a w word outside
+def _pack(x, w, xs, ws, R, C, r0, r1, lo, hi, wlo, whi, narrow, load_words):
+    """Copy state words x, w (L, R * C) into the interiors of the padded layers xs[0], ws[0] (row
+    pitch C + 2), and of xs[1], ws[1] too for the rows outside [r0, r1) that no step writes; returns (flat index of a state word outside [lo, hi], of a w word outside
     [wlo, whi]), -1 if none, and whether an input word of ``load_words`` is outside [lo, hi]. ``narrow``: every word in range fits 32 bits, so the conversions go
     through int32 (AVX2 has vector int32 <-> float64 conversions but none for int64)."""
     P = C + 2
@@ -81,12 +81,14 @@ def _pack(x, w, xs0, ws0, R, C, lo, hi, wlo, whi, narrow, load_words):
     for p in range(x.shape[0]):
         for r in range(R):
             xr, wr = x[p, r * C:(r + 1) * C], w[p, r * C:(r + 1) * C]
-            xd, wd = xs0[p, (r + 1) * P + 1:(r + 1) * P + C + 1], ws0[p, (r + 1) * P + 1:(r + 1) * P + C + 1]
             n_bad = 0                     # counted branch-free (vectorises), located only if any
-            for c in range(C):
-                xd[c] = np.int32(xr[c]) if narrow else xr[c]
-                wd[c] = np.int32(wr[c]) if narrow else wr[c]
-                n_bad += (xr[c] < lo) | (xr[c] > hi) | (wr[c] < wlo) | (wr[c] > whi)
+            for buf in range(1 if r0 <= r < r1 else 2):
+                xd = xs[buf, p, (r + 1) * P + 1:(r + 1) * P + C + 1]
+                wd = ws[buf, p, (r + 1) * P + 1:(r + 1) * P + C + 1]
+                for c in range(C):
+                    xd[c] = np.int32(xr[c]) if narrow else xr[c]
+                    wd[c] = np.int32(wr[c]) if narrow else wr[c]
+                    n_bad += (xr[c] < lo) | (xr[c] > hi) | (wr[c] < wlo) | (wr[c] > whi)
             if n_bad:
                 for c in range(C):
                     if bad_x < 0 and (xr[c] < lo or xr[c] > hi):
@@ -187,14 +189,14 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
 
     @njit(cache=True, parallel=parallel, fastmath={"contract"} if f64 else False)
     def run(steps, shape, blk, pl_start, pl_streamed, pl_row, pl_q, pl_off, pl_value, planes, bn_dst, bn_q, bn_off,
-            bn_row, bn_set, lay_set, self_plane, self_const, bias, live_mask, still_k, still_start, xs, ws, load_k, load_coef,
+            bn_row, bn_set, lay_set, c_lo, c_hi, self_plane, self_const, bias, live_mask, still_k, still_start, xs, ws, load_k, load_coef,
             load_words, rrule, crule, ev_step, ev_flat, trace_every, trace_k, trace_u, trace_w):
         # numba's on-disk cache keys a closure on its cell values but not on decorator flags: the
         # reference makes ``parallel`` a cell, so the serial and parallel variants do not collide
         parallel  # noqa: B018
         L, R2, P = shape
-        M = (R2 - 2) * P - 2            # compute range: flat indices P + 1 .. P + M
-        nb = (M + blk - 1) // blk
+        # compute range: flat indices P + 1 + c_lo .. P + c_hi (compute index 0 is row 1, col 1)
+        nb = (c_hi - c_lo + blk - 1) // blk
         ev_blk = np.zeros(nb, np.int64)                 # events per block of a step
         for k in range(steps):
             cur = k & 1
@@ -205,8 +207,8 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
             for b in prange(nb):
                 # every inner loop runs over 1-D views with a range() index: numba then drops its
                 # negative-index checks and the loops vectorise (4x faster than 2-D indexing)
-                k0 = b * blk
-                n = min(blk, M - k0)
+                k0 = c_lo + b * blk
+                n = min(blk, c_hi - k0)
                 o = k0 + P + 1
                 acc = np.empty((L, n), dtype=word)
                 blk_ev = 0
@@ -431,15 +433,23 @@ class StencilModel:
         self.bias = np.stack([self._flat(prog.bias[p].reshape(R, C)) for p in range(L)]).astype(word) \
             if has_bias else np.zeros((L, 1), word)
         self.parallel = prog.n_cells >= PARALLEL_CELLS
+        # rows of fixed cells only, at either end of the grid, are left out of the compute range
+        # (DESIGN 9: their words never change; their neighbours still read them)
+        live_rows = np.flatnonzero((~prog.fixed).reshape(R, C).any(axis=1))
+        self.rows_run = (int(live_rows[0]), int(live_rows[-1]) + 1) if live_rows.size else (0, 0)
+        r0, r1 = self.rows_run
+        self.span = (r0 * P, (r1 - 1) * P + C) if r1 > r0 else (0, 0)
+        span = self.span[1] - self.span[0]
         # blocks of about BLOCK words, as many per thread (the rows are split statically)
         threads = numba.get_num_threads() if self.parallel else 1
-        nb = threads * max(1, round(M / BLOCK / threads))
-        self.block = -(-M // nb)
+        nb = threads * max(1, round(span / BLOCK / threads))
+        self.block = max(1, -(-span // nb))
         live = self._flat((~prog.fixed).reshape(R, C))
         self.live_mask = np.where(live, -1, 0).astype(np.int64)    # all ones for a live cell, 0 fixed or halo
         # cells whose words a step leaves alone (fixed cells, halo columns), by block
         self.still_k = np.flatnonzero(~live).astype(np.int64)
-        self.still_start = np.searchsorted(self.still_k, np.arange(0, M + self.block, self.block)).astype(np.int64)
+        bounds = np.minimum(self.span[0] + self.block * np.arange(-(-span // self.block) + 1), self.span[1])
+        self.still_start = np.searchsorted(self.still_k, bounds).astype(np.int64)
         # padded state words of two steps (advance), one flat array per layer
         self._xs = np.zeros((2, L, (R + 2) * P), word)
         self._ws = np.zeros((2, L, (R + 2) * P), word)
@@ -456,18 +466,18 @@ class StencilModel:
                             overflow_code(f.acc_overflow), self.f64, consts, self.layout, self.parallel)
 
     def bytes_per_step(self) -> int:
-        """Bytes a step streams: the coefficient planes, per-cell self and bias words, the state
-        read and written (x, and w for second-order cells) in the padded layout."""
-        L, M = self.prog.n_layers, self.planes.shape[1]
-        words = self.planes.itemsize * (9 * len(self.bn_dst) + int(self.pl_streamed.sum())) * M
-        words += (self.self_plane.nbytes if self.layout[0] else 0) + (self.bias.nbytes if self.layout[1] else 0)
+        """Bytes a step streams over its compute range: the coefficient planes, per-cell self and
+        bias words, the state read and written (x, and w for second-order cells), padded layout."""
+        L, S = self.prog.n_layers, self.span[1] - self.span[0]
+        words = self.planes.itemsize * (9 * len(self.bn_dst) + int(self.pl_streamed.sum())) * S
+        words += L * S * ((self.self_plane.itemsize if self.layout[0] else 0) + (self.bias.itemsize if self.layout[1] else 0))
         state = 2 if self.prog.kind == "second_order" else 1
-        return words + 2 * state * L * M * 8
+        return words + 2 * state * L * S * 8
 
     def macs_per_step(self) -> int:
-        """Multiply-accumulates a step needs: every tap of every cell of the grid, plus the self
-        term of each cell (the halo columns the loop also computes, and discards, are not counted)."""
-        return (self.n_taps + self.prog.n_layers) * self.prog.n_cells
+        """Multiply-accumulates a step needs: every tap of every live cell, plus its self term
+        (fixed cells and the halo columns the loop also computes, and discards, are not counted)."""
+        return (self.n_taps + self.prog.n_layers) * int((~self.prog.fixed).sum())
 
     @property
     def sh_u(self) -> int:
@@ -564,7 +574,7 @@ class StencilModel:
         # the padded buffers persist between calls (no allocation or page faults per call); only
         # their interiors are written here, the halo is completed by the boundary rules
         xs, ws = self._xs, self._ws
-        bad_x, bad_w, bad_in = _pack(state.x, state.w, xs[0], ws[0], R, C, f.state.min_raw, f.state.max_raw,
+        bad_x, bad_w, bad_in = _pack(state.x, state.w, xs, ws, R, C, *self.rows_run, f.state.min_raw, f.state.max_raw,
                                      f.vel.min_raw, f.vel.max_raw, self._narrow, lw)
         if bad_in:
             raise ValueError(f"stencil model: input words outside the state format {f.state}; "
@@ -577,7 +587,7 @@ class StencilModel:
         ev = np.zeros(steps, np.int64)
         self._run(steps, self.shape, self.block, self.pl_start, self.pl_streamed, self.pl_row, self.pl_q, self.pl_off,
                   self.pl_value, self.planes, self.bn_dst, self.bn_q, self.bn_off, self.bn_row, self.bn_set,
-                  self.lay_set, self.self_plane,
+                  self.lay_set, self.span[0], self.span[1], self.self_plane,
                   self.self_const, self.bias, self.live_mask, self.still_k, self.still_start, xs, ws, load_k,
                   load_coef, lw, self.rrule, self.crule, ev, self._ev_flat, trace_every,
                   (tc // C + 1) * P + tc % C + 1 if tc.size else tc, tu, tw)
