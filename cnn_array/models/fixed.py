@@ -147,8 +147,8 @@ def load_arrays(load_cells, load_words, steps: int, layers: int, n_cells: int) -
     lw = np.zeros((steps, lc.size, layers), np.int64) if load_words is None else np.asarray(load_words, np.int64)
     if lw.shape != (steps, lc.size, layers):
         raise ValueError(f"load words have shape {lw.shape}, expected {(steps, lc.size, layers)}")
-    bad = lc[(lc < 0) | (lc >= n_cells)]
-    if bad.size:
+    if lc.size and (lc.min() < 0 or lc.max() >= n_cells):
+        bad = lc[(lc < 0) | (lc >= n_cells)]
         raise ValueError(f"load cell {int(bad[0])} is not a cell of this program (0 .. {n_cells - 1})")
     return lc, lw
 
