@@ -212,6 +212,7 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                 o = k0 + P + 1
                 acc = np.empty((L, n), dtype=word)
                 blk_ev = 0
+                hot = ev_blk[b] > 0                     # events in this block last step
                 for p in range(L):
                     if has_bias:
                         acc[p, :] = bias[p, k0:k0 + n]
@@ -293,24 +294,37 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                     # every cell of the block is updated without a per-cell branch (vectorises);
                     # fixed cells and halo columns get their words back afterwards, and the event
                     # counts (usually none) are booked per live cell only when the block has any
+                    lm = live_mask[k0:k0 + n]
+                    evb = ev_flat[k0:k0 + n]
                     flagged = 0
-                    for t in range(n):
-                        nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]), scp[t] if has_self_plane else self_const,
-                                          kind, modes, c, checks)
-                        xnp[t] = nx
-                        if kind < 2:
-                            wnp[t] = nw
-                        flagged += e
+                    if hot:
+                        # the block had events last step (a net that saturates keeps doing so):
+                        # book them per live cell as they come instead of counting them twice
+                        for t in range(n):
+                            nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]),
+                                              scp[t] if has_self_plane else self_const, kind, modes, c, checks)
+                            xnp[t] = nx
+                            if kind < 2:
+                                wnp[t] = nw
+                            e &= lm[t]
+                            evb[t] += e
+                            blk_ev += e
+                    else:
+                        for t in range(n):
+                            nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]),
+                                              scp[t] if has_self_plane else self_const, kind, modes, c, checks)
+                            xnp[t] = nx
+                            if kind < 2:
+                                wnp[t] = nw
+                            flagged += e
                     for f in range(still_start[b], still_start[b + 1]):
                         t = still_k[f] - k0
                         xnp[t] = xp[t]
                         if kind < 2:
                             wnp[t] = wp[t]
                     if flagged:
-                        # rare: the block has events; recount them per live cell from the same
+                        # rare: a quiet block has events; recount them per live cell from the same
                         # inputs (the old words and the tap sums are still there)
-                        lm = live_mask[k0:k0 + n]
-                        evb = ev_flat[k0:k0 + n]
                         for t in range(n):
                             e = _cell(ap[t], word(xp[t]), word(wp[t]), scp[t] if has_self_plane else self_const,
                                       kind, modes, c, checks)[2] & lm[t]
@@ -348,7 +362,11 @@ class StencilModel:
     boundary rules (every shipped grid net and card does); otherwise use ``FixedModel``.
     Attributes a reader may want: ``f64`` (which back end runs), ``planes`` (the streamed
     coefficient planes), ``bn_*`` (bundles of nine planes run in one pass), ``pl_scalar`` (which
-    of the other taps are registers), ``parallel`` (rows split over the cores).
+    of the other taps are registers), ``parallel`` (rows split over the cores), ``rows_run`` (the
+    grid rows a step computes: whole fixed rows at either end are left out).
+
+    The model owns the padded state buffers a call runs on, so one model serves one caller at a
+    time (two threads advancing the same model at once would share them); states are the caller's.
     """
 
     def __init__(self, prog: Program):
