@@ -72,9 +72,12 @@ def _fill_halo(src, R, C, rrule, crule):
 @njit(cache=True)
 def _pack(x, w, xs, ws, R, C, r0, r1, lo, hi, wlo, whi, narrow, load_words):
     """Copy state words x, w (L, R * C) into the interiors of the padded layers xs[0], ws[0] (row
-    pitch C + 2), and of xs[1], ws[1] too for the rows outside [r0, r1) that no step writes; returns (flat index of a state word outside [lo, hi], of a w word outside
-    [wlo, whi]), -1 if none, and whether an input word of ``load_words`` is outside [lo, hi]. ``narrow``: every word in range fits 32 bits, so the conversions go
-    through int32 (AVX2 has vector int32 <-> float64 conversions but none for int64)."""
+    pitch C + 2), and of xs[1], ws[1] too for the rows outside [r0, r1) that no step writes.
+
+    Returns (flat index of a state word outside [lo, hi], of a w word outside [wlo, whi]; -1 if
+    none) and whether an input word of ``load_words`` is outside [lo, hi]. ``narrow``: every word
+    in range fits 32 bits, so the conversions go through int32 (AVX2 has vector int32 <-> float64
+    conversions but none for int64)."""
     P = C + 2
     bad_x = -1
     bad_w = -1
@@ -135,8 +138,9 @@ def _cell(b0, xo, wo, sc, kind, modes, c, checks):
     """New (x, w) words of one cell from its tap sum b0, old words and self coefficient; events.
 
     ``modes`` = (rounding, overflow, accumulator overflow) codes; ``c`` = the format constants of
-    ``_kernel`` (power-of-two alignments, drop amounts, ranges); ``checks`` = (accumulator fit, fit of the w -> u rescale): each False when the caller proved
-    it can never trigger (compiled out).
+    ``_kernel`` (power-of-two alignments, drop amounts, ranges); ``checks`` = (accumulator fit,
+    fit of the w -> u rescale): each False when the caller proved it can never trigger (compiled
+    out).
     """
     acc_check, du_check = checks
     rmode, omode, acc_omode = modes
@@ -168,8 +172,8 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
     ``f64`` selects float64 words (exact under the bound the caller checked) or int64 words. The
     word formats are constants too: shift amounts and ranges fold into the code (4x faster than
     runtime parameters). ``layout`` = (per-cell self coefficients, a bias plane, accumulator fit
-    needed, fit of the u increment needed) removes branches and work a program does not need. One specialisation per chip
-    arithmetic, cell kind, back end and layout.
+    needed, fit of the u increment needed) removes branches and work a program does not need.
+    One specialisation per chip arithmetic, cell kind, back end and layout.
 
     The closure holds plain values only and calls module-level helpers: numba's on-disk cache keys
     a closure on the pickles of its cell values, and a dispatcher among them (its pickle carries a
@@ -189,8 +193,8 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
 
     @njit(cache=True, parallel=parallel, fastmath={"contract"} if f64 else False)
     def run(steps, shape, blk, pl_start, pl_streamed, pl_row, pl_q, pl_off, pl_value, planes, bn_dst, bn_q, bn_off,
-            bn_row, bn_set, lay_set, c_lo, c_hi, self_plane, self_const, bias, live_mask, still_k, still_start, xs, ws, load_k, load_coef,
-            load_words, rrule, crule, ev_step, ev_flat, trace_every, trace_k, trace_u, trace_w):
+            bn_row, bn_set, lay_set, c_lo, c_hi, self_plane, self_const, bias, live_mask, still_k, still_start, xs, ws,
+            load_k, load_coef, load_words, rrule, crule, ev_step, ev_flat, trace_every, trace_k, trace_u, trace_w):
         # numba's on-disk cache keys a closure on its cell values but not on decorator flags: the
         # reference makes ``parallel`` a cell, so the serial and parallel variants do not collide
         parallel  # noqa: B018
@@ -292,8 +296,9 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                     wnp = wn[p, o:o + n]
                     scp = self_plane[p, k0:k0 + n] if has_self_plane else self_plane[p, 0:1]
                     # every cell of the block is updated without a per-cell branch (vectorises);
-                    # fixed cells and halo columns get their words back afterwards, and the event
-                    # counts (usually none) are booked per live cell only when the block has any
+                    # fixed cells and halo columns get their words back afterwards; events are
+                    # booked per live cell in a block that had some last step, else counted and
+                    # (usually none) booked only if there are any
                     lm = live_mask[k0:k0 + n]
                     evb = ev_flat[k0:k0 + n]
                     flagged = 0
@@ -488,7 +493,8 @@ class StencilModel:
         bias words, the state read and written (x, and w for second-order cells), padded layout."""
         L, S = self.prog.n_layers, self.span[1] - self.span[0]
         words = self.planes.itemsize * (9 * len(self.bn_dst) + int(self.pl_streamed.sum())) * S
-        words += L * S * ((self.self_plane.itemsize if self.layout[0] else 0) + (self.bias.itemsize if self.layout[1] else 0))
+        per_cell = (self.self_plane.itemsize if self.layout[0] else 0) + (self.bias.itemsize if self.layout[1] else 0)
+        words += L * S * per_cell
         state = 2 if self.prog.kind == "second_order" else 1
         return words + 2 * state * L * S * 8
 
