@@ -123,6 +123,7 @@ def _run_deformation(sc: Scene, model: str, force_unstable: bool, progress: bool
     if model == "fixed":
         fm = fixed_model(prog)
         st = fm.initial()
+        report["left_out"] += fm.left_out()
     else:
         fl = FloatModel(prog)
         x, w = fl.initial()
@@ -195,6 +196,7 @@ def _run_image(sc: Scene, model: str) -> RunResult:
     else:
         from fixedpoint import quantize
         fm = fixed_model(prog)
+        report["left_out"] += fm.left_out()
         st = fm.initial(quantize(x0.ravel(), chip.formats.state))
         fm.advance(st, steps)
         x, sat = to_float(st.x, chip.formats.state).reshape(sc.image.shape), int(st.events_per_cell.sum())

@@ -266,6 +266,17 @@ def test_fixed_rows_at_the_ends_are_left_out_and_match():
     _compare(prog, 21, x0=x0, w0=w0, split=7)
 
 
+def test_left_out_lists_the_fixed_rows_and_the_absent_planes():
+    base = _wide()
+    R, C = base.grid
+    m = StencilModel(_with_fixed_rows(base, 2, 1))
+    lines = m.left_out()
+    assert f"3 grid rows of fixed cells outside the compute range ({3 * C} cells; rows computed: 2..{R - 2})" in lines
+    absent = base.n_layers ** 2 * 9 - m.n_taps
+    assert any(line.startswith(f"{absent} of {base.n_layers ** 2 * 9} stencil tap planes") for line in lines) == (absent > 0)
+    assert FixedModel(_with_fixed_rows(base, 2, 1)).left_out() == [f"{3 * C} fixed cells not updated (their words are kept)"]
+
+
 def test_a_new_state_on_the_same_model_sees_its_own_fixed_rows():
     """The rows left out are written by no step: each call must take them from the state it is
     given, not from the buffer of an earlier call (odd step counts leave the result in buffer 1)."""

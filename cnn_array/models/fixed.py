@@ -187,6 +187,11 @@ class FixedModel:
         self.sh_w = f.acc.frac_bits - f.coef.frac_bits - f.vel.frac_bits
         self.one = 1 << f.state.frac_bits
 
+    def left_out(self) -> list[str]:
+        """What this model leaves out of a step (DESIGN 9), as report lines: fixed cells."""
+        k = int(self.prog.fixed.sum())
+        return [f"{k} fixed cells not updated (their words are kept)"] if k else []
+
     def initial(self, x0: np.ndarray | None = None, w0: np.ndarray | None = None) -> FixedState:
         """State words at rest (zeros) or given raw words."""
         L, n = self.prog.n_layers, self.prog.n_cells

@@ -563,6 +563,18 @@ class StencilModel:
         return prog.grid is not None and grid_boundary(prog.nbr, prog.grid) is not None
 
     # the same state words and input quantization as the CSR model (they depend on the program only)
+    def left_out(self) -> list[str]:
+        """What this model leaves out of a step (DESIGN 9), as report lines: zero taps (no plane),
+        whole rows of fixed cells at the ends of the grid (outside the compute range)."""
+        R, C = self.prog.grid
+        r0, r1 = self.rows_run
+        out = [f"{self.prog.n_layers ** 2 * 9 - self.n_taps} of {self.prog.n_layers ** 2 * 9} stencil tap planes "
+               "(zero for every cell)"] if self.n_taps < self.prog.n_layers ** 2 * 9 else []
+        if r0 > 0 or r1 < R:
+            out.append(f"{R - (r1 - r0)} grid rows of fixed cells outside the compute range "
+                       f"({(R - (r1 - r0)) * C} cells; rows computed: {r0}..{r1 - 1})")
+        return out
+
     initial = FixedModel.initial
     force_words = FixedModel.force_words
 
