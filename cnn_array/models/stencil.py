@@ -190,15 +190,23 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
     c = (word(sc_u), word(sc_w), d, dv, word(s_lo), word(s_hi), s_bits, word(v_lo), word(v_hi), v_bits,
          word(a_lo), word(a_hi), a_bits, word(one))
     one = word(one)
+    narrow = max(s_bits, v_bits) <= 32      # int32 conversions in pack/unpack (see _pack)
 
     @njit(cache=True, parallel=parallel, fastmath={"contract"} if f64 else False)
     def run(steps, shape, blk, pl_start, pl_streamed, pl_row, pl_q, pl_off, pl_value, planes, bn_dst, bn_q, bn_off,
             bn_row, bn_set, lay_set, c_lo, c_hi, self_plane, self_const, bias, live_mask, still_k, still_start, xs, ws,
-            load_k, load_coef, load_words, rrule, crule, ev_step, ev_flat, trace_every, trace_k, trace_u, trace_w):
+            load_k, load_coef, load_words, rrule, crule, ev_step, ev_flat, trace_every, trace_k, trace_u, trace_w,
+            state_x, state_w, ev_cell, r0, r1):
         # numba's on-disk cache keys a closure on its cell values but not on decorator flags: the
         # reference makes ``parallel`` a cell, so the serial and parallel variants do not collide
         parallel  # noqa: B018
         L, R2, P = shape
+        # the caller's words into the padded buffers (one call per advance: dispatch costs)
+        bad_x, bad_w, bad_in = _pack(state_x, state_w, xs, ws, R2 - 2, P - 2, r0, r1, s_lo, s_hi, v_lo, v_hi, narrow,
+                                     load_words)
+        if bad_x >= 0 or bad_w >= 0 or bad_in:
+            return bad_x, bad_w, bad_in                 # refused before any step ran
+        _fill_halo(xs[0], R2 - 2, P - 2, rrule, crule)
         # compute range: flat indices P + 1 + c_lo .. P + c_hi (compute index 0 is row 1, col 1)
         nb = (c_hi - c_lo + blk - 1) // blk
         ev_blk = np.zeros(nb, np.int64)                 # events per block of a step
@@ -346,7 +354,9 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                         for t in range(trace_k.size):
                             trace_u[row, p, t] = np.int64(xn[p, trace_k[t]])
                             trace_w[row, p, t] = np.int64(wt[p, trace_k[t]])
-        return steps
+        # first-order cells have no w: kept as given
+        _unpack(xs[steps & 1], ws[steps & 1], state_x, state_w, R2 - 2, P - 2, ev_flat, ev_cell, kind < 2, narrow)
+        return bad_x, bad_w, bad_in
 
     return run
 
@@ -477,7 +487,6 @@ class StencilModel:
         self._xs = np.zeros((2, L, (R + 2) * P), word)
         self._ws = np.zeros((2, L, (R + 2) * P), word)
         self._ev_flat = np.zeros(M, np.int64)                # events per cell of the compute range
-        self._narrow = max(f.state.word_bits, f.vel.word_bits) <= 32
         self._load_key: bytes | None = None
         self._load_cache: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         out = f.state if prog.kind == "first_order" else f.vel
@@ -607,11 +616,16 @@ class StencilModel:
             lc, lw = lc[last], lw[:, last]
         lw = np.ascontiguousarray(lw)           # one kernel specialisation whatever the caller passed
         load_k, load_coef = self._load_index(lc)
-        # the padded buffers persist between calls (no allocation or page faults per call); only
-        # their interiors are written here, the halo is completed by the boundary rules
-        xs, ws = self._xs, self._ws
-        bad_x, bad_w, bad_in = _pack(state.x, state.w, xs, ws, R, C, *self.rows_run, f.state.min_raw, f.state.max_raw,
-                                     f.vel.min_raw, f.vel.max_raw, self._narrow, lw)
+        # one kernel call packs the state into the padded buffers (they persist between calls: no
+        # allocation or page faults per call), checks every word, runs the steps and unpacks
+        ev = np.zeros(steps, np.int64)
+        bad_x, bad_w, bad_in = self._run(
+            steps, self.shape, self.block, self.pl_start, self.pl_streamed, self.pl_row, self.pl_q, self.pl_off,
+            self.pl_value, self.planes, self.bn_dst, self.bn_q, self.bn_off, self.bn_row, self.bn_set, self.lay_set,
+            self.span[0], self.span[1], self.self_plane, self.self_const, self.bias, self.live_mask, self.still_k,
+            self.still_start, self._xs, self._ws, load_k, load_coef, lw, self.rrule, self.crule, ev, self._ev_flat,
+            trace_every, (tc // C + 1) * P + tc % C + 1 if tc.size else tc, tu, tw, state.x, state.w,
+            state.events_per_cell, *self.rows_run)
         if bad_in:
             raise ValueError(f"stencil model: input words outside the state format {f.state}; "
                              "quantize forces with force_words")
@@ -619,17 +633,6 @@ class StencilModel:
             if bad >= 0:
                 raise ValueError(f"stencil model: {name} word {int(words.flat[bad])} of layer {bad // p.n_cells}, "
                                  f"cell {bad % p.n_cells} is outside the {name} format {fmt}")
-        _fill_halo(xs[0], R, C, self.rrule, self.crule)
-        ev = np.zeros(steps, np.int64)
-        self._run(steps, self.shape, self.block, self.pl_start, self.pl_streamed, self.pl_row, self.pl_q, self.pl_off,
-                  self.pl_value, self.planes, self.bn_dst, self.bn_q, self.bn_off, self.bn_row, self.bn_set,
-                  self.lay_set, self.span[0], self.span[1], self.self_plane,
-                  self.self_const, self.bias, self.live_mask, self.still_k, self.still_start, xs, ws, load_k,
-                  load_coef, lw, self.rrule, self.crule, ev, self._ev_flat, trace_every,
-                  (tc // C + 1) * P + tc % C + 1 if tc.size else tc, tu, tw)
-        # first-order cells have no w: kept as given
-        _unpack(xs[steps & 1], ws[steps & 1], state.x, state.w, R, C, self._ev_flat, state.events_per_cell,
-                p.kind == "second_order", self._narrow)
         state.steps += steps
         state.events_per_step.extend(ev.tolist())
         return tu, tw
