@@ -119,10 +119,10 @@ def run(quick: bool = False) -> Results:
         # a call runs many steps, as a run does: the per-call set-up (state words into the padded
         # layout and back) is timed on its own
         steps = 100 if prog.n_cells > 10000 else 500
-        t_ours = median_time(lambda: m.advance(st, steps), repeat=7) / steps
+        t_ours = median_time(lambda: m.advance(st, steps), repeat=31) / steps       # ~6 s at 128x128x3: outlasts the host's slow phases
         t_call = median_time(lambda: m.advance(st, 0), repeat=7, min_time=0.01)
         step, nnz = _scipy_step(prog)
-        t_sp = median_time(step, repeat=7, min_time=0.02)
+        t_sp = median_time(step, repeat=15, min_time=0.02)
         threads = cores if m.parallel else 1
         traffic = m.bytes_per_step()
         bw = bandwidth(traffic, threads)

@@ -7,7 +7,7 @@ with the (n, 3) force (N) held over the tick on the cells whose rows are non-zer
 it may move between ticks). In fixed point the force is quantized into input words exactly as
 ``FixedModel.force_words`` does (same rounding kernel, without its per-call array overhead), so a
 run through the bridge is bit-identical to ``FixedModel.advance`` fed the same words. Grid programs
-(every shipped scene) run on the stencil path (``fixed_model``: same words, 2.5x less host time
+(every shipped scene) run on the stencil path (``fixed_model``: same words, 4.7x less host time
 per tick on fig3-ellipsoid, docs/performance.md), general meshes on the CSR model.
 
 ``chip_timing`` fills ``haptics.latency.ChipTiming`` from ``cnn_array.microarch``:
