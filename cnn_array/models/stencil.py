@@ -310,6 +310,8 @@ def _kernel(kind: int, rmode: int, omode: int, acc_omode: int, f64: bool, consts
                     lm = live_mask[k0:k0 + n]
                     evb = ev_flat[k0:k0 + n]
                     flagged = 0
+                    # two loops on purpose: one loop with the `hot` test inside does not vectorise
+                    # (measured 1.2x slower at 128 x 128 x 3, 1.8x on 512 x 512 EDGE)
                     if hot:
                         # the block had events last step (a net that saturates keeps doing so):
                         # book them per live cell as they come instead of counting them twice
