@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from cnn_array import budget
+from cnn_array.precision import DEFAULT_TOL
 from cnn_array.runner import RunResult, check_out, error, run_scene, write_results
 from cnn_array.scene import Scene, image_scene, load_scene
 
@@ -23,7 +24,7 @@ __all__ = ["RunResult", "load_scene", "run", "run_template"]
 def run(scene: Scene | str | None = None, model: str | None = None, chip: str | None = None,
         out: str | Path | None = None, *, compare: bool = False, force_unstable: bool = False,
         progress: bool = False, yes: bool = False, announce: Callable[[str], None] | None = None,
-        **options) -> RunResult:
+        tol: float = DEFAULT_TOL, accept_imprecise: bool = False, **options) -> RunResult:
     """Run a scene (a ``Scene``, a shipped name, a YAML path, or None for the default) on level
     ``model`` (default: the scene's) and chip ``chip`` (default: the scene's).
 
@@ -31,7 +32,10 @@ def run(scene: Scene | str | None = None, model: str | None = None, chip: str | 
     ``compare``: also run the float and exact levels and report the error split (in
     ``RunResult.report["compare"]``); ``yes``: run even what ``cnn_array.budget`` calls absurd (more
     than an hour or 4 GiB); ``announce``: called with the cost estimate of a long run once the level
-    has accepted it; ``options``: the level's options (``cnn_array.levels.get``).
+    has accepted it; ``tol``: the static error tolerance, relative to the largest static
+    displacement, of the precision guard and of ``until: steady`` (``cnn_array.precision``);
+    ``accept_imprecise``: run a program predicted to miss ``tol`` (with warnings) instead of
+    refusing it; ``options``: the level's options (``cnn_array.levels.get``).
     """
     sc = scene if isinstance(scene, Scene) else load_scene(scene)
     if chip is not None:
@@ -42,7 +46,8 @@ def run(scene: Scene | str | None = None, model: str | None = None, chip: str | 
         check_out(Path(out), (Path(vcd).name,) if inside else ())
     say = budget.check(sc, model or sc.model, yes)
     res = run_scene(sc, model, force_unstable, progress,
-                    announce=(lambda: announce(say)) if say and announce is not None else None, **options)
+                    announce=(lambda: announce(say)) if say and announce is not None else None, tol=tol,
+                    accept_imprecise=accept_imprecise, **options)
     cmp_ = None
     if compare:
         ref = run_scene(sc, "exact", force_unstable)

@@ -10,9 +10,15 @@
   chunk's cell updates (saturation hides divergence in fixed point) is stopped;
 - **divergence**: a non-digital level whose state is not finite, or exceeds ``growth_limit``
   (SI), is stopped, naming the first bad cell and layer;
-- **steady state**: with ``steady_tol`` (m/s) a second-order run stops once every velocity is
-  below it ("reached"); at the step limit without that it is reported "not reached". A level with
-  a closed-form steady state (the exact level) jumps to it ("closed form");
+- **steady state**: with ``steady_tol`` (m/s) a second-order run is steady ("reached") once it
+  has stopped moving *and* the state is at the equilibrium of the continuous problem: the
+  residual F - K u (float operator, dequantized state) displaces by at most ``static_tol`` of the
+  static solution (``cnn_array.precision.Statics``; that displacement is the state's error
+  against the exact static solution). Stopped moving: every velocity below ``steady_tol``, or on
+  a digital level words that did not change over a chunk, or whose mean speed over the chunk is
+  below it (words that flicker by an LSB in a limit cycle). Digital words that stop changing
+  away from the equilibrium are "frozen" (the run stops; the residual is kept); at the step
+  limit without either it is "not reached". A level with a closed-form steady state (the exact level) jumps to it ("closed form");
 - **trace**: the recorded states (``Record``) converted to SI, with their times, per-step events
   and cycles, gathered into an ``Outcome``.
 """
@@ -25,6 +31,7 @@ import numpy as np
 
 from cnn_array.levels.base import NOTHING, Level, Record, State, Trace
 from cnn_array.loads import Loads
+from cnn_array.precision import DEFAULT_TOL, Statics
 from cnn_array.problem import Problem
 
 __all__ = ["Checks", "CHUNK", "chunk_length", "Driver", "growth_limit", "Outcome", "STORM_FRACTION"]
@@ -40,6 +47,7 @@ class Checks:
     storm_fraction: float | None = STORM_FRACTION
     growth_limit: float | None = None      # SI: |u| (m) or |x| beyond which a run diverged
     steady_tol: float | None = None        # m/s
+    static_tol: float = DEFAULT_TOL        # steady: residual displacement over the static solution
 
 
 @dataclass
@@ -49,7 +57,8 @@ class Outcome:
     ``t`` (rows,) s (or tau) of the trace rows; ``u`` (rows, L, n_rec) SI states at the recorded
     ``cells``; ``events`` / ``cycles`` (steps,) per step where the level has them; ``stopped``:
     why the run stopped early ("" if it did not); ``steady``: None (not asked), "reached",
-    "not reached" or "closed form"; ``wall_s``: host time of the stepping.
+    "frozen", "not reached" or "closed form"; ``residual``: with ``steady``, how far the final
+    state is from equilibrium (``Driver.residual``); ``wall_s``: host time of the stepping.
     """
 
     state: State
@@ -62,6 +71,7 @@ class Outcome:
     stopped: str = ""
     steady: str | None = None
     wall_s: float = 0.0
+    residual: dict | None = None
 
 
 def growth_limit(problem: Problem) -> float | None:
@@ -97,6 +107,8 @@ class Driver:
         self.stopped = ""
         self.steady: str | None = None
         self.wall_s = 0.0
+        self._statics: Statics | None = None
+        self._residual: dict | None = None
         self._t: list[np.ndarray] = []
         self._u: list[np.ndarray] = []
         self._ev: list[np.ndarray] = []
@@ -138,6 +150,28 @@ class Driver:
                 lim = f" or |x| > {c.growth_limit:.3g}" if c.growth_limit is not None else ""
                 self.stopped = f"divergence at step {st.steps}: cell {cell}, layer {layer} (not finite{lim})"
 
+    def residual(self, loads: Loads | None) -> dict | None:
+        """How far the state is from the equilibrium of the continuous problem under the loads of
+        this step: max |F - K u| (N), the displacement K^-1 (F - K u) it implies (m) and that over
+        the largest static displacement. None for first-order problems."""
+        p = self.problem
+        if p.kind != "second_order" or p.template is None:
+            return None
+        if self._statics is None:
+            self._statics = Statics(p.template)
+        F = np.zeros((p.n_layers, p.n_cells))
+        if loads is not None and len(loads):
+            np.add.at(F.T, loads.cells, loads.sample(self.state.steps, 1, p.h)[0])
+        u, _ = self.level.to_si(self.state)
+        r, du, rel = self._statics.error(u, F)
+        return {"force_n": r, "displacement_m": du, "relative": rel, "tol": self.checks.static_tol}
+
+    def _words(self) -> tuple[np.ndarray, ...] | None:
+        """A copy of a digital state's words (None for float levels)."""
+        if not self.level.digital:
+            return None
+        return tuple(np.array(a) for a in (self.state.x, self.state.w) if a is not None)
+
     def speed(self) -> float:
         """Largest |v| (m/s) of a second-order state (0 for first-order cells)."""
         _, v = self.level.to_si(self.state)
@@ -158,16 +192,32 @@ class Driver:
         try:
             while done < total and not self.stopped:
                 k = min(chunk, total - done)
+                before = self._words() if tol is not None else None
+                u0 = np.array(self.level.to_si(self.state)[0]) if before is not None else None
                 self.advance(k, loads)
                 done += k
                 bar.update(k)
-                if tol is not None and not self.stopped and self.speed() < tol:
-                    self.steady = "reached"
-                    break
+                if tol is None or self.stopped:
+                    continue
+                after = self._words()
+                frozen = before is not None and all(np.array_equal(a, b) for a, b in zip(before, after))
+                still = self.speed() < tol
+                if u0 is not None and not still:    # digital words may flicker by LSBs (a limit cycle):
+                    drift = np.abs(np.asarray(self.level.to_si(self.state)[0]) - u0).max(initial=0.0)
+                    still = drift / (k * self.problem.h) < tol          # their mean speed over the chunk
+                if frozen or still:
+                    self._residual = self.residual(loads)
+                    if self._residual is None or self._residual["relative"] <= self.checks.static_tol:
+                        self.steady = "reached"
+                        break
+                    if frozen:
+                        self.steady = "frozen"
+                        break
         finally:
             bar.close()
         if tol is not None and self.steady is None:
             self.steady = "not reached"
+            self._residual = self.residual(loads)
         return self.outcome()
 
     def outcome(self) -> Outcome:
@@ -177,4 +227,5 @@ class Driver:
         u = np.concatenate(self._u) if self._u else np.zeros((0, p.n_layers, rc.size))
         return Outcome(self.state, self.state.steps, np.concatenate(self._t) if self._t else np.zeros(0), u, rc,
                        np.concatenate(self._ev) if self._ev else None,
-                       np.concatenate(self._cyc) if self._cyc else None, self.stopped, self.steady, self.wall_s)
+                       np.concatenate(self._cyc) if self._cyc else None, self.stopped, self.steady, self.wall_s,
+                       self._residual)

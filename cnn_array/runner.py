@@ -18,10 +18,12 @@ import numpy as np
 from cnn_array import levels
 from cnn_array.driver import Checks, Driver, growth_limit
 from cnn_array.levels import NOTHING, Record
+from cnn_array.precision import DEFAULT_TOL, predict
 from cnn_array.problem import Problem, run_steps, scene_problem
 from cnn_array.provenance import versions
 from cnn_array.scene import Scene, named, scene_summary
 from cnn_array.stability import check_stability
+from cnn_array.studies.sweep import clean_json
 from templates.atomic import atomic_path, check_result_folder, result_folder
 
 __all__ = ["error", "RESULT_SCHEMA", "run_scene", "RunResult", "TRACE_ROWS", "write_results"]
@@ -47,13 +49,13 @@ class RunResult:
     saturation_events: int = 0
     report: dict = field(default_factory=dict)
     stopped: str = ""
-    steady: str | None = None          # until-steady runs: "reached", "not reached" or "closed form"
+    steady: str | None = None          # until-steady runs: "reached", "frozen", "not reached" or "closed form"
     files: list = field(default_factory=list)
 
 
 def run_scene(sc: Scene, model: str | None = None, force_unstable: bool = False, progress: bool = False,
               vcd: str | None = None, problem: Problem | None = None, announce: Callable[[], None] | None = None,
-              **options) -> RunResult:
+              tol: float = DEFAULT_TOL, accept_imprecise: bool = False, **options) -> RunResult:
     """Run ``sc`` on level ``model`` (default: the scene's) and return the result (nothing written).
 
     ``vcd``: with the cycle model, write the waveform of the first steps to this file;
@@ -61,6 +63,12 @@ def run_scene(sc: Scene, model: str | None = None, force_unstable: bool = False,
     the scene (``cnn_array.problem.scene_problem``); ``announce``: called once the level has
     accepted the problem, before the run starts. A model that cannot run the scene on its chip is
     refused with one line (``Level.supports``).
+
+    A deformation scene on a digital level is checked before it runs (``cnn_array.precision``):
+    a predicted static error above ``tol`` (relative to the largest static displacement), loads
+    that quantize to zero or a saturating static response are refused in one line, unless
+    ``accept_imprecise`` (then they are warnings). ``tol`` is also the residual tolerance of
+    ``until: steady``.
     """
     t0 = time.perf_counter()
     model = model or sc.model
@@ -80,8 +88,15 @@ def run_scene(sc: Scene, model: str | None = None, force_unstable: bool = False,
         report["left_out"] = list(p.program.report.left_out)
     else:
         report["left_out"] = []
+    warnings: list[str] = []
     if sc.kind == "deformation":
         report = {"stability": check_stability(p.template, sc, force_unstable), **report}
+        if level.digital and p.program is not None:
+            pr = predict(p.program, p.template, p.loads.peak(p.n_cells), tol, p.loads.cells)
+            report["precision"] = pr.as_dict()
+            if pr.imprecise and not accept_imprecise:
+                raise ValueError(f"{sc.source}: {pr.warnings()[0]}; or pass --accept-imprecise")
+            warnings += pr.warnings()
     if announce is not None:
         announce()
     record = NOTHING
@@ -90,7 +105,7 @@ def run_scene(sc: Scene, model: str | None = None, force_unstable: bool = False,
         record = Record(every=max(1, total // TRACE_ROWS), cells=p.loads.cells)
     elif sc.kind == "deformation":
         report["left_out"].append("trace not recorded (not in outputs)")
-    checks = Checks(growth_limit=growth_limit(p), steady_tol=sc.steady_tol)
+    checks = Checks(growth_limit=growth_limit(p), steady_tol=sc.steady_tol, static_tol=tol)
     drv = Driver(level, p, record=record, checks=checks, keep=False)        # per-step series are not reported
     out = drv.run(total, p.loads if sc.kind == "deformation" else None, progress=progress,
                   label=f"{sc.name} [{level.name}]")
@@ -102,10 +117,10 @@ def run_scene(sc: Scene, model: str | None = None, force_unstable: bool = False,
         report["stopped"] = out.stopped
     if out.steady is not None:
         report["steady_state"] = out.steady
-    if out.steady == "not reached" and not out.stopped:
-        report["warnings"] = [f"steady state not reached in max_duration = {sc.max_duration:g} s: max |v| = "
-                              f"{drv.speed():.3g} m/s is above tol = {sc.steady_tol:g} m/s; raise max_duration "
-                              "or tol (the result is the state at max_duration)"]
+    if out.residual is not None:
+        report["residual"] = out.residual
+    warnings += steady_warnings(sc, out.steady, out.residual, drv.speed()) if not out.stopped else []
+    report["warnings"] = warnings
     sat = int(st.events_per_cell.sum()) if st.events_per_cell is not None else 0
     if st.events_per_cell is not None and sc.kind == "deformation":
         report["saturation_events_per_cell_max"] = int(st.events_per_cell.max(initial=0))
@@ -116,6 +131,21 @@ def run_scene(sc: Scene, model: str | None = None, force_unstable: bool = False,
         u, v = np.array(u), (None if v is None else np.array(v))
     return RunResult(sc, model, u, v, out.steps, time.perf_counter() - t0, out.t, out.u, sat, report,
                      out.stopped, out.steady)
+
+
+def steady_warnings(sc: Scene, steady: str | None, residual: dict | None, speed: float) -> list[str]:
+    """One line for an ``until: steady`` run that did not reach the equilibrium (none otherwise)."""
+    r = residual or {}
+    off = (f"the residual |F - K u| is {r['force_n']:.3g} N, displacing by {r['displacement_m']:.3g} m = "
+           f"{r['relative']:.3g} of the static solution (tol {r['tol']:g})") if r else ""
+    if steady == "frozen":
+        return [f"frozen, not steady: the chip's words stopped changing away from the equilibrium ({off}); the result "
+                "is off by about that much: use more state / velocity fractional bits or another dt"]
+    if steady == "not reached":
+        why = f"max |v| = {speed:.3g} m/s (tol {sc.steady_tol:g} m/s)" + (f", {off}" if off else "")
+        return [f"steady state not reached in max_duration = {sc.max_duration:g} s: {why}; raise max_duration "
+                "or tol (the result is the state at max_duration)"]
+    return []
 
 
 def result_target(out: Path, stopped: bool) -> Path:
@@ -140,8 +170,11 @@ def write_results(res: RunResult, out: Path, compare: dict | None = None) -> lis
     carry = (Path(vcd).name,) if vcd and Path(vcd).resolve().parent == target.resolve() else ()
     summary = {"schema_version": RESULT_SCHEMA, "status": "stopped" if res.stopped else "complete",
                "scene": scene_summary(sc), "model": res.model, "steps": res.steps,
-               "wall_time_s": res.wall_s, "saturation_events": res.saturation_events, "versions": versions(),
+               "wall_time_s": res.wall_s, "saturation_events": res.saturation_events,
+               "warnings": list(res.report.get("warnings", [])), "versions": versions(),
                "report": json.loads(json.dumps(res.report, default=str))}
+    if res.steady is not None:
+        summary["steady_state"] = res.steady
     if compare:
         summary["compare"] = compare
     png_name = "output.png" if sc.kind == "image" else "deformed.png"
@@ -164,7 +197,7 @@ def write_results(res: RunResult, out: Path, compare: dict | None = None) -> lis
                     g["t"] = res.trace_t
                     g["u"] = res.trace_u
                     g.attrs["cells"] = [ld.vertex for ld in sc.loads]
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+        (tmp / "summary.json").write_text(json.dumps(clean_json(summary), indent=2, default=str, allow_nan=False) + "\n")
         _plot(res, tmp / png_name)
         (tmp / "report.md").write_text(_report_md(res, summary, png_name))
     return [target / n for n in ("result.h5", "summary.json", "report.md", png_name, *carry)]
@@ -203,19 +236,28 @@ def _plot(res: RunResult, path: Path) -> None:
 
 def _report_md(res: RunResult, summary: dict, png: str) -> str:
     sc = res.scene
-    lines = [f"# Run report: {sc.name}", "", sc.description, "",
-             f"- model: **{res.model}**, chip: {sc.chip}, integrator: {sc.integrator}",
-             f"- steps: {res.steps}, wall time: {res.wall_s:.3f} s, saturation events: {res.saturation_events}"]
+    lines = [f"# Run report: {sc.name}", ""]
+    warned = [f"> **warning**: {w}" for w in res.report.get("warnings", [])]
+    lines += warned + ([""] if warned else []) + [
+        sc.description, "", f"- model: **{res.model}**, chip: {sc.chip}, integrator: {sc.integrator}",
+        f"- steps: {res.steps}, wall time: {res.wall_s:.3f} s, saturation events: {res.saturation_events}"]
     if sc.kind == "deformation":
         lines.append(f"- max |u|: {np.abs(res.u).max():.4e} m")
         st = res.report.get("stability", {})
         if st:
             lines.append(f"- stability: largest mode {st['omega_max_rad_s']:.4g} rad/s, stable dt < "
                          f"{st['h_stable_max_s']:.4g} s, dt = {st['dt_s']:.4g} s")
+        pc = res.report.get("precision")
+        if pc:
+            lines.append(f"- precision: predicted static error {pc['predicted_bound']:.3g} of the largest static "
+                         f"displacement {pc['u_ref_m']:.4g} m (coefficient rounding {pc['coefficient_error']:.3g}, "
+                         f"deadband {pc['deadband_error']:.3g}; tol {pc['tol']:g})")
+        if res.steady is not None:
+            r = res.report.get("residual")
+            lines.append(f"- steady state: **{res.steady}**" + (
+                f" (residual {r['force_n']:.3g} N, {r['relative']:.3g} of the static solution)" if r else ""))
     if res.stopped:
         lines.append(f"- **stopped early**: {res.stopped}")
-    for w in res.report.get("warnings", []):
-        lines.append(f"- **warning**: {w}")
     pr = res.report.get("program", {})
     if pr:
         lines += ["", "## Chip program", f"- coefficient error: max abs {pr['coef_max_abs_error']:.3e}, "

@@ -101,7 +101,7 @@ def test_a_steady_state_not_reached_is_said_and_exits_3(capsys, tmp_path):
     err = capsys.readouterr().err
     assert "steady state not reached" in err and "tol" in err and "max_duration" in err
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
-    assert s["report"]["steady_state"] == "not reached" and s["report"]["warnings"]
+    assert s["steady_state"] == "not reached" and s["warnings"] and s["report"]["residual"]["relative"] > 0
 
 
 @pytest.mark.parametrize("name", ["scan #1.png", "a}b{c.png", "quote'\"x.png", "line: 2.png"])

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 __all__ = ["add_parser", "MODELS", "run"]
@@ -22,6 +23,11 @@ def add_parser(sub: argparse._SubParsersAction, name: str, summary: str) -> None
     p.add_argument("--input", help="with --template: the input image (PNG)")
     p.add_argument("--chip", help="override the scene's chip")
     p.add_argument("--force-unstable", action="store_true", help="run even if dt exceeds the stable bound")
+    p.add_argument("--tol", type=float, default=1e-2,
+                   help="static error tolerance relative to the largest static displacement: a fixed-point run "
+                   "predicted to miss it is refused, and until: steady needs the residual within it (default 1e-2)")
+    p.add_argument("--accept-imprecise", action="store_true",
+                   help="run a fixed-point program predicted to miss --tol, with a warning instead of a refusal")
     p.add_argument("--yes", action="store_true", help="run even a run estimated above an hour or 4 GiB")
     p.add_argument("--vcd", metavar="FILE", help="with --model cycle: waveform of the first 2 steps (VCD, opens in GTKWave)")
     p.add_argument("--simulator", choices=("verilator", "iverilog"), default="verilator",
@@ -30,6 +36,8 @@ def add_parser(sub: argparse._SubParsersAction, name: str, summary: str) -> None
 
 
 def run(args: argparse.Namespace) -> int:
+    if not (math.isfinite(args.tol) and 0 < args.tol < 1):
+        raise ValueError(f"--tol {args.tol!r}: expected a relative error between 0 and 1, e.g. 1e-2")
     if args.input and not args.template:
         raise ValueError("--input IMG needs --template NAME (an image scene is a template on an image)")
     if args.template and args.scene:
@@ -46,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     if args.model == "rtl":
         opts["simulator"] = args.simulator
     res = run_api(sc, args.model, args.chip, args.out, compare=args.compare, force_unstable=args.force_unstable,
-                  progress=sys.stderr.isatty(), yes=args.yes,
+                  tol=args.tol, accept_imprecise=args.accept_imprecise, progress=sys.stderr.isatty(), yes=args.yes,
                   announce=lambda say: print(f"cnnchip run: {say}", file=sys.stderr, flush=True), **opts)
     print(f"{sc.name}: {res.model} model, {res.steps} steps in {res.wall_s:.2f} s, "
           f"{res.saturation_events} saturation events")
@@ -58,4 +66,4 @@ def run(args: argparse.Namespace) -> int:
         print(f"  warning: {w}", file=sys.stderr)
     for f in res.files:
         print(f"  wrote {f}")
-    return 3 if res.stopped or res.steady == "not reached" else 0
+    return 3 if res.stopped or res.steady in ("not reached", "frozen") else 0
