@@ -46,7 +46,8 @@ from cnn_array.microarch import step_cycles
 from cnn_array.problem import Problem, program_problem, run_steps, scene_problem
 from cnn_array.scene import load_scene
 from cnn_array.scene import names as scene_names
-from cnn_array.stability import omega_max, stable_step
+from cnn_array.models.exact import equilibrium
+from cnn_array.stability import omega_max, stable_step, step_stability
 from fixedpoint import to_float
 from templates.material import Material
 from templates.nets import Net, plane
@@ -157,6 +158,27 @@ def _block_scaled() -> Case:
                 30, loads, x0, w0)
 
 
+def _family_grid() -> Case:
+    """A generated net of the precision family (a jittered 6 x 6 grid, elastic operator, nu 0.45,
+    E 5 kPa, left edge clamped, 0.02 N at the far corner) on falcon-fpga with block-scaled taps at
+    0.9 of the stable step, where plain taps would saturate and block scaling gives them fewer
+    fractional bits (tap_shift < 0); from rest, P = 2, K = 3."""
+    falcon = load_chip("falcon-fpga")
+    fm = dataclasses.replace(falcon.formats, tap_scaling="auto")
+    mat = dataclasses.replace(MAT, E=5.0e3, nu=0.45)
+    net = plane(6, 6, (0.1, 0.1), jitter=0.24, seed=3)
+    t = assemble(net, mat, "elastic", fixed=np.arange(0, 36, 6))
+    corner = int(np.argmax(net.V[:, 0] + net.V[:, 1]))
+    F = np.zeros((3, 36))
+    F[0, corner] = 0.02
+    prog = program(t, fm, 0.9 * step_stability(t, mat.damping, "symplectic_euler").h_max, "symplectic_euler",
+                   u_max=float(np.abs(equilibrium(t, F)).max()), f_max=0.02)
+    assert prog.tap_shift < 0
+    ma = dataclasses.replace(falcon.microarch, pes=2, multipliers_per_pe=3)
+    loads = Loads(np.array([corner]), np.array([[0.02, 0.0, 0.0]]), ({"kind": "step"},))
+    return Case("family-grid", program_problem(prog, _chip(prog, ma, "family-grid"), loads, "family-grid"), 30, loads)
+
+
 def _general_mesh() -> Case:
     """A Delaunay triangulation of jittered points: a general mesh, no grid (CSR back end only)."""
     rng = np.random.default_rng(5)
@@ -187,6 +209,7 @@ CASES = {
        for s in FIRST_ORDER_SEEDS for b in ("fixed", "zeroflux", "periodic")},
     "small-2nd": _small,
     "block-scaled-2nd": _block_scaled,
+    "family-grid": _family_grid,
     "general-mesh": _general_mesh,
     **{f"scene-{n}": functools.partial(_scene, n) for n in scene_names()},
 }
@@ -324,7 +347,7 @@ def test_the_random_cases_cover_what_the_suite_claims():
             ("block_scaled", False)} <= seen, seen
 
 
-RTL_CASES = ["small-2nd", "block-scaled-2nd", "random-1st-4003-fixed"]
+RTL_CASES = ["small-2nd", "block-scaled-2nd", "family-grid", "random-1st-4003-fixed"]
 
 
 @pytest.mark.rtl

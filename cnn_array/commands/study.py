@@ -1,4 +1,4 @@
-"""``cnnchip study quantization|stability``: run a study as a resumable sweep and write its report."""
+"""``cnnchip study quantization|stability|precision``: run a study as a resumable sweep and write its report."""
 from __future__ import annotations
 
 import argparse
@@ -7,7 +7,7 @@ from pathlib import Path
 
 from cnn_array.studies.sweep import EXECUTORS
 
-__all__ = ["add_parser", "run_quantization", "run_stability"]
+__all__ = ["add_parser", "run_precision", "run_quantization", "run_stability"]
 
 
 def _executor_args(p: argparse.ArgumentParser) -> None:
@@ -33,6 +33,13 @@ def add_parser(sub: argparse._SubParsersAction, name: str, summary: str) -> None
     s.add_argument("--out", default="out/stability", metavar="DIR", help="output folder (default: out/stability)")
     _executor_args(s)
     s.set_defaults(func=run_stability)
+    r = kinds.add_parser("precision", help="a generated family of nets, materials, steps and chips: the precision "
+                         "guard against the measured static error (silent failures counted)")
+    r.add_argument("--family", metavar="FAMILY.yaml",
+                   help="case family (default: cnn_array/studies/grids/precision.yaml)")
+    r.add_argument("--out", default="out/precision", metavar="DIR", help="output folder (default: out/precision)")
+    _executor_args(r)
+    r.set_defaults(func=run_precision)
 
 
 def _finish(args: argparse.Namespace, pl: dict, tasks: list, fn, desc: str) -> int:
@@ -68,3 +75,11 @@ def run_stability(args: argparse.Namespace) -> int:
     pl, tasks = stability.plan(stability.load_suite(args.suite))
     print(f"stability study: {len(tasks)} cases -> {args.out}", file=sys.stderr)
     return _finish(args, pl, tasks, stability.run_case, "stability")
+
+
+def run_precision(args: argparse.Namespace) -> int:
+    _check_args(args)
+    from cnn_array.studies import precision
+    pl, tasks = precision.plan(precision.load_family(args.family))
+    print(f"precision study: {len(tasks)} cases -> {args.out}", file=sys.stderr)
+    return _finish(args, pl, tasks, precision.run_case, "precision")

@@ -14,18 +14,19 @@ from pathlib import Path
 import numpy as np
 
 from cnn_array.provenance import versions
-from cnn_array.studies import quantization, stability
+from cnn_array.studies import precision, quantization, stability
 from cnn_array.studies.sweep import PLAN, PointStore, clean_json, load_points
 from templates.atomic import atomic_path, result_folder, write_text_atomic
 
 __all__ = ["SCHEMA", "STUDY_FILES", "publish", "write_outputs"]
 
 SCHEMA = 1
-_TASKS = {quantization.STUDY: quantization.tasks_of, stability.STUDY: stability.tasks_of}
+_TASKS = {quantization.STUDY: quantization.tasks_of, stability.STUDY: stability.tasks_of,
+          precision.STUDY: precision.tasks_of}
 
 
 STUDY_FILES = ("points", "plan.json", "report.md", "results.json", "results.h5", "work_precision.png",
-               "error_vs_width.png", "spectral_radius.png")
+               "error_vs_width.png", "spectral_radius.png", "precision.png", "nets")
 
 
 def publish(out: str | Path, plan: dict | None = None) -> list[Path]:
@@ -58,11 +59,19 @@ def write_outputs(out: str | Path) -> list[Path]:
         pngs = [_work_precision(out / "work_precision.png", pl, points, summary),
                 _width_plot(out / "error_vs_width.png", pl, summary)]
         md = _quantization_md(pl, points, summary, missing, [p.name for p in pngs])
+    elif study == precision.STUDY:
+        summary = precision.summarise(points)
+        (out / "nets").mkdir(exist_ok=True)
+        for net in pl["family"]["nets"]:          # the generated nets, for a user to open or re-run
+            precision.write_mesh(net, pl["family"]["size"], out / "nets")
+        pngs = [_precision_plot(out / "precision.png", summary)]
+        md = _precision_md(pl, summary, missing, [p.name for p in pngs])
     else:
         summary = _stability_summary(points)
         pngs = [_spectral_plot(out / "spectral_radius.png", points)]
         md = _stability_md(pl, points, summary, missing, [p.name for p in pngs])
-    doc = clean_json({"format": "cnnchip-study", "schema_version": SCHEMA, "study": study, "versions": versions(),
+    extra = {"precision": {k: v for k, v in summary.items() if k != "rows"}} if study == precision.STUDY else {}
+    doc = clean_json({**extra,"format": "cnnchip-study", "schema_version": SCHEMA, "study": study, "versions": versions(),
                       "complete": not missing, "missing": missing,
                       "plan": {k: v for k, v in pl.items() if k != "points"},
                       "points": [{"id": p["id"], "params": p["params"], "metrics": p["metrics"]} for p in points],
@@ -450,13 +459,16 @@ def _stability_md(pl: dict, points: list[dict], s: dict, missing: list, pngs: li
     runner = [(p["params"]["case"]["name"], p["metrics"]["runner"]) for p in points if "runner" in p["metrics"]]
     if runner:
         L += ["", "## The product runner on the same cases", "",
-              "`run_scene` (with `force_unstable=True` above the bound) on each case with the default program "
-              "scaling: its own run-time checks, and whether its final state equals the lockstep run's bit for "
-              "bit.", "",
-              "| case | float: stopped | float same | fixed: stopped | fixed same |", "|---|---|---|---|---|"]
+              "`run_scene` (with `force_unstable=True` above the bound and `accept_imprecise=True`) on each case "
+              "with the default program scaling: its own run-time checks, whether `cnnchip run` would refuse the "
+              "fixed-point run as imprecise (docs/precision.md), and whether its final state equals the lockstep "
+              "run's bit for bit.", "",
+              "| case | float: stopped | float same | fixed: stopped | fixed: refused as imprecise | fixed same |",
+              "|---|---|---|---|---|---|"]
         for name, r in runner:
             L.append(f"| {name} | {r['float']['stopped'] or '-'} | {r['float']['same_final_state']} | "
-                     f"{r['fixed']['stopped'] or '-'} | {r['fixed']['same_final_state']} |")
+                     f"{r['fixed']['stopped'] or '-'} | {'yes' if r['fixed'].get('imprecise') else 'no'} | "
+                     f"{r['fixed']['same_final_state']} |")
     L += ["", "## Spectral radius of the step against h", "",
           "rho(G) of the linear step map built from the float folded coefficients (deformation: (u, w) on the "
           "free cells; first order: the linear region y = x), against h / predicted bound at 0.5 ... 1.5. "
@@ -469,4 +481,73 @@ def _stability_md(pl: dict, points: list[dict], s: dict, missing: list, pngs: li
         L.append(f"| {c['case']} | {c['bound_kind']} | {at} |")
     L += ["", f"![spectral radius]({pngs[0]})", "",
           f"Versions: {', '.join(f'{k} {v}' for k, v in versions().items())}.", ""]
+    return "\n".join(L)
+
+
+# ---------------------------------------------------------------- precision report
+
+def _precision_plot(path: Path, s: dict) -> Path:
+    """Predicted bound against measured static error, one marker per case (log-log)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 5.5))
+    chips = sorted({r["chip"] for r in s["rows"]})
+    marks = {"reached": "o", "frozen": "s", "not reached": "^"}
+    lo = 1e-7
+    for i, chip in enumerate(chips):
+        for state, mk in marks.items():
+            rs = [r for r in s["rows"] if r["chip"] == chip and r["steady_state"] == state]
+            if rs:
+                b = [min(max(r["predicted_bound"] if r["predicted_bound"] is not None else 1e3, lo), 1e3) for r in rs]
+                ax.scatter(b, [max(r["error"], lo) for r in rs], marker=mk, color=f"C{i}", s=18, alpha=0.8,
+                           label=f"{chip}, {state}")
+    tol = s["rows"][0]["tol"] if s["rows"] else 1e-2
+    ax.plot([lo, 1e3], [lo, 1e3], "k-", lw=0.7, label="measured = predicted")
+    ax.axhline(tol, color="r", ls=":", lw=0.8, label=f"tol {tol:g}")
+    ax.axvline(tol, color="r", ls=":", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("predicted static error bound (relative; a singular chip operator at 1e3)")
+    ax.set_ylabel("measured static error max|u - u*| / max|u*|")
+    ax.set_title("frozen: the bound's case; reached: stopped once within tol (the error is how far it had "
+                 "converged)", fontsize=7)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=6, loc="upper left")
+    fig.tight_layout()
+    return _savefig(fig, path)
+
+
+def _precision_md(pl: dict, s: dict, missing: list, pngs: list) -> str:
+    fam = pl["family"]
+    tol = fam["tol"]
+    L = ["# Precision study", "",
+         f"{s['cases']} cases of {s['cases'] + len(missing)} stored"
+         + (f" (**incomplete: {len(missing)} missing**)" if missing else "")
+         + f": **{s['silent_failures']} silent failures**; {s['within_tol']} within tol = {tol:g} of the exact static "
+         f"solution; {s['refused_or_warned']} refused or warned ({s['refused']} refused by the precision guard). "
+         f"The predicted bound held on {s['bound_holds']} of the {s['bound_checked']} runs that froze.", "",
+         "## How the cases are made and judged", "",
+         "Nets (`nets/*.obj`, written by the study; nobody tuned them): "
+         + ", ".join(f"`{n['name']}` ({n['kind']})" for n in fam["nets"])
+         + f", on a {fam['size']:g} m square, left edge clamped, {fam['force']:g} N in-plane pull at the far "
+         f"corner, operator `{fam['operator']}`; nu {fam['nu']}, E {fam['E']} Pa, dt = {fam['dt_factor']} x the "
+         f"largest stable step; chips " + ", ".join(f"`{precision.chip_label(c)}`" for c in fam["chips"])
+         + f". Each case is a scene YAML run by `run_scene` (`until: steady`, at most {fam['max_duration']:g} s) "
+         "on the fixed-point level, as `cnnchip run` would: **refused** when the precision guard predicts an error "
+         "above tol (docs/precision.md); it is then run with `--accept-imprecise` to measure it. **warned**: the "
+         "run's summary carries a warning (frozen, steady state not reached, the guard's). A **silent failure** "
+         "is an error above tol with neither. The error is max|u - u*| / max|u*| against the exact static "
+         "solution u* of the same net.", "",
+         "## By chip", "", "| chip | cases | within tol | refused or warned | silent failures |", "|---|---|---|---|---|"]
+    for chip, b in s["by_chip"].items():
+        L.append(f"| {chip} | {b['cases']} | {b['within_tol']} | {b['refused_or_warned']} | {b['silent_failures']} |")
+    L += ["", f"![predicted against measured]({pngs[0]})", "", "## Every case", "",
+          "| net | nu | E (Pa) | dt / bound | chip | predicted (coef + deadband) | measured | steady state | guard | "
+          "warned | silent |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in s["rows"]:
+        pb = ("inf (singular chip operator)" if r["predicted_bound"] is None else
+              f"{r['predicted_bound']:.2e} ({_e(r['coefficient_error'])} + {_e(r['deadband_error'])})")
+        L.append(f"| {r['net']} | {r['nu']:g} | {r['E']:g} | {r['dt_factor']:g} | {r['chip']} | {pb} | "
+                 f"{r['error']:.2e} | {r['steady_state']} | {'refused' if r['refused'] else 'ok'} | "
+                 f"{'yes' if r['warned'] else 'no'} | {'**yes**' if r['silent_failure'] else 'no'} |")
+    L += ["", f"Versions: {', '.join(f'{k} {v}' for k, v in versions().items())}.", ""]
     return "\n".join(L)

@@ -403,7 +403,8 @@ def perturbed(t, kind: str, amount: float, seed: int = 0):
 
 
 def _runner_check(c, net, mat, t, vertex, force, h, steps, above, res) -> dict:
-    """The product runner (run_scene, force_unstable above the bound) on the same case."""
+    """The product runner (run_scene, force_unstable above the bound, accept_imprecise: the precision
+    guard's verdict is recorded, not obeyed) on the same case."""
     from cnn_array.runner import run_scene
     from cnn_array.scene import Load, Scene
     sc = Scene(name=c["name"], description=c.get("what", ""), kind="deformation", source=f"stability case {c['name']}",
@@ -413,9 +414,10 @@ def _runner_check(c, net, mat, t, vertex, force, h, steps, above, res) -> dict:
     out = {}
     for model, mine in (("float", res.x_float), ("fixed", res.x_fixed)):
         with np.errstate(all="ignore"):
-            r = run_scene(sc, model, force_unstable=above)
+            r = run_scene(sc, model, force_unstable=above, accept_imprecise=True)
         same = bool(not r.stopped and r.steps == res.steps and np.array_equal(r.u, mine))
-        out[model] = {"stopped": r.stopped, "steps": r.steps, "same_final_state": same}
+        out[model] = {"stopped": r.stopped, "steps": r.steps, "same_final_state": same,
+                      "imprecise": bool(r.report.get("precision", {}).get("imprecise", False))}
     return out
 
 
