@@ -170,7 +170,7 @@ class Driver:
         """A copy of a digital state's words (None for float levels)."""
         if not self.level.digital:
             return None
-        return tuple(np.array(a) for a in (self.state.x, self.state.w) if a is not None)
+        return tuple(np.array(a) for a in (self.state.x, self.state.w, self.state.e) if a is not None)
 
     def speed(self) -> float:
         """Largest |v| (m/s) of a second-order state (0 for first-order cells)."""

@@ -5,7 +5,8 @@ against the exact static solution of the continuous problem, split in two parts.
 
 - **coefficient rounding** (computed, not bounded): the static solution of the quantized operator
   (dequantized tap, input and force words) against the float operator's;
-- **deadband** (bounded): a state where the digital words stop changing satisfies, per free cell,
+- **deadband** (bounded; 0 with error-feedback rounding, whose frozen states sit at the chip's
+  equilibrium exactly): a state where the digital words stop changing satisfies, per free cell,
   |w| <= rho q_u (u no longer moves) and |acc - w| <= rho q_w (w no longer moves), so its residual
   |C u + b F| <= rho (q_w + (1 - d) q_u) per cell (q_u, q_w the state and velocity LSB in state
   units, d the self coefficient, rho 1/2 for round-to-nearest and 1 for directed rounding). The
@@ -130,8 +131,8 @@ class Precision:
         if self.coefficient_error >= self.deadband_error:
             return ("coefficient rounding dominates: set arithmetic.tap_scaling: auto, use wider coefficient words, "
                     "or another chip")
-        return ("the deadband dominates: use more state / velocity fractional bits, a larger dt (the deadband "
-                "force grows as 1 / dt^2), or another chip")
+        return ("the deadband dominates: set arithmetic.noise_shaping: error_feedback, use more state / velocity "
+                "fractional bits, a larger dt (the deadband force grows as 1 / dt^2), or another chip")
 
     def as_dict(self) -> dict:
         return {"tol": self.tol, "u_ref_m": self.u_ref_m, "coefficient_error": self.coefficient_error,
@@ -152,8 +153,12 @@ def _chip_operator(prog: Program) -> sp.csr_matrix:
 
 
 def _deadband_residual(prog: Program) -> np.ndarray:
-    """Rbar (L n,) state units: the largest |C u + b F| per cell a frozen state can keep."""
+    """Rbar (L n,) state units: the largest |C u + b F| per cell a frozen state can keep. 0 with
+    error feedback: a state whose words and remainders all stop changing has acc = w 2^d exactly
+    and w = 0, so C u + b F = 0: it sits at the chip's equilibrium (docs/precision.md)."""
     f = prog.formats
+    if prog.datapath.ef:
+        return np.zeros(prog.n_layers * prog.n_cells)
     rho = 0.5 if f.rounding in _NEAREST else 1.0
     d = to_float(prog.self_coef, f.coef).ravel()
     q_u = f.state.lsb if f.vel.frac_bits > f.state.frac_bits else 0.0    # coarser w: u moves at any w != 0

@@ -140,7 +140,8 @@ def steady_warnings(sc: Scene, steady: str | None, residual: dict | None, speed:
            f"{r['relative']:.3g} of the static solution (tol {r['tol']:g})") if r else ""
     if steady == "frozen":
         return [f"frozen, not steady: the chip's words stopped changing away from the equilibrium ({off}); the result "
-                "is off by about that much: use more state / velocity fractional bits or another dt"]
+                "is off by about that much: set arithmetic.noise_shaping: error_feedback, use more state / velocity "
+                "fractional bits or another dt"]
     if steady == "not reached":
         why = f"max |v| = {speed:.3g} m/s (tol {sc.steady_tol:g} m/s)" + (f", {off}" if off else "")
         return [f"steady state not reached in max_duration = {sc.max_duration:g} s: {why}; raise max_duration "

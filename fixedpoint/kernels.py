@@ -24,7 +24,7 @@ from fixedpoint.modes import (
     HALF_ZERO, SATURATE, SATURATE_SYM, TOWARD_ZERO, WRAP,
 )
 
-__all__ = ["array_kernels", "ArrayKernels", "cast_word", "fit_word", "quantize_scaled", "round_shift",
+__all__ = ["array_kernels", "ArrayKernels", "cast_word", "ef_remainder", "fit_word", "quantize_scaled", "round_shift",
            "shift_left_fit", "wrap_word"]
 
 _MIN64 = np.int64(-(1 << 63))
@@ -137,6 +137,17 @@ def cast_word(raw, d, lo, hi, wbits, rmode, omode):
     if d > 0:
         return fit_word(round_shift(raw, d, rmode), lo, hi, wbits, omode)
     return shift_left_fit(raw, -d, lo, hi, wbits, omode)
+
+
+@njit(cache=True)
+def ef_remainder(raw, word, d, event):
+    """What a cast of ``raw`` to ``word`` (dropping ``d`` bits) left behind, in LSBs of ``raw``:
+    raw - word * 2^d, the error-feedback remainder carried into the next step's cast. 0 when the
+    cast dropped no bits or saturated / wrapped (a remainder of an overflow would wind up).
+    Exact for int64 and for float64 words within 2^53."""
+    if d <= 0 or event != EV_NONE:
+        return raw - raw
+    return raw - word * (np.int64(1) << d)
 
 
 @njit(cache=True)

@@ -57,6 +57,7 @@ module cnn_chip (
     parameter integer CB = 18;
     parameter integer CF = 16;
     parameter integer TK = 0;           // extra fractional bits of the tap and input words (block scaling)
+    parameter integer EF = 0;           // error-feedback rounding (noise_shaping: error_feedback)
     parameter integer AB = 48;
     parameter integer KIND = 0;         // 0 symplectic_euler, 1 forward_euler, 2 chua_yang, 3 fsr
     parameter integer RMODE = 6;
@@ -209,7 +210,7 @@ module cnn_chip (
             assign pe_sel[k] = (dbc < C1 - C0);
             wire unused = &{1'b0, ldc, dbc, 1'b0};
             cnn_pe #(.ROWS(ROWS), .COLS(COLS), .L(L), .K(K), .G(G), .D(D), .C0(C0), .C1(C1), .PES(P),
-                     .SB(SB), .SF(SF), .VB(VB), .VF(VF), .CB(CB), .CF(CF), .TK(TK), .AB(AB), .KIND(KIND),
+                     .SB(SB), .SF(SF), .VB(VB), .VF(VF), .CB(CB), .CF(CF), .TK(TK), .EF(EF), .AB(AB), .KIND(KIND),
                      .RMODE(RMODE), .OMODE(OMODE), .AMODE(AMODE), .BND_R(BND_R), .BND_C(BND_C),
                      .SV(SV), .HAS_FIXED(HAS_FIXED), .HAS_NBR(HAS_NBR), .HAS_BIAS(HAS_BIAS),
                      .HAS_INPUT(HAS_INPUT), .TMAX(TMAX), .HW(HW), .OW(OW), .TAPS_FILE(TAPS_FILE),

@@ -74,6 +74,7 @@ module cnn_pe (
     parameter integer CB = 18;
     parameter integer CF = 16;
     parameter integer TK = 0;   // extra fractional bits of the tap and input words (block scaling)
+    parameter integer EF = 0;   // error-feedback rounding (noise_shaping: error_feedback)
     parameter integer AB = 48;
     parameter integer KIND = 0;
     parameter integer RMODE = 6;
@@ -115,7 +116,15 @@ module cnn_pe (
     localparam integer OPW = cnn_max(SB, VB);   // multiplier operand bits
     localparam integer LIW = cnn_abits(NLIVE);
     localparam integer CTW = 4 + LWB + RWB + CLWB;
-    localparam integer ZW = CTW + SB + VB + 2;
+    // error-feedback remainders: velocity cast (accumulator LSBs, D_ACC + 1 bits signed) and
+    // w -> u cast (velocity LSBs, D_W + 1 bits); one word per cell and layer (no bank: each is read
+    // by its own cell's round stage and written back by the same update)
+    localparam integer D_ACC = AF - ((SECOND != 0) ? VF : SF);
+    localparam integer D_W = VF - SF;
+    localparam integer EWB = (EF != 0) ? cnn_max(D_ACC, 1) + 1 : 1;
+    localparam integer EUB = (EF != 0) ? cnn_max(D_W, 1) + 1 : 1;
+    localparam integer EMEM = (EF != 0) ? L * ROWS * SW : 1;
+    localparam integer ZW = CTW + SB + VB + 2 + EWB + EUB;
 
     input wire clk;
     input wire rst;
@@ -168,6 +177,8 @@ module cnn_pe (
 
     reg signed [SB-1:0] um [0:MEM-1];           // u (or x): [bank][layer][row][local column]
     reg signed [VB-1:0] wm [0:MEM-1];           // w
+    reg signed [EWB-1:0] ewm [0:EMEM-1];        // error-feedback remainders [layer][row][local column]
+    reg signed [EUB-1:0] eum [0:EMEM-1];
     reg signed [SB-1:0] hl [0:HALO-1];          // left neighbour's right column [layer][row]
     reg signed [SB-1:0] hr [0:HALO-1];          // right neighbour's left column
     reg signed [CB-1:0] creg [0:NTAP-1];        // space-invariant coefficient registers
@@ -483,27 +494,37 @@ module cnn_pe (
     wire [31:0] r_cl = {{(32-CLWB){1'b0}}, ra_ctl[0 +: CLWB]};
     wire signed [SB-1:0] u_old = um[maddr(bank ? 1 : 0, r_p, r_r, r_cl)];
     wire signed [VB-1:0] w_old = wm[maddr(bank ? 1 : 0, r_p, r_r, r_cl)];
+    wire [31:0] r_ea = (EF != 0) ? (r_p * ROWS + r_r) * SW + r_cl : 32'd0;
+    wire signed [EWB-1:0] ew_old = ewm[r_ea];
+    wire signed [EUB-1:0] eu_old = eum[r_ea];
     wire signed [SB-1:0] u_new;
     wire signed [VB-1:0] w_new;
+    wire signed [63:0] ew_new, eu_new;
     wire [1:0] ev_new;
     cnn_update #(.KIND(KIND), .SB(SB), .SF(SF), .VB(VB), .VF(VF), .AB(AB), .AF(AF),
-                 .RMODE(RMODE), .OMODE(OMODE), .AMODE(AMODE))
-        u_update (.acc(ra_acc), .u_old(u_old), .w_old(w_old), .u_new(u_new), .w_new(w_new), .ev(ev_new));
+                 .RMODE(RMODE), .OMODE(OMODE), .AMODE(AMODE), .EF(EF))
+        u_update (.acc(ra_acc), .u_old(u_old), .w_old(w_old),
+                  .ew_old({{(64-EWB){ew_old[EWB-1]}}, ew_old}), .eu_old({{(64-EUB){eu_old[EUB-1]}}, eu_old}),
+                  .u_new(u_new), .w_new(w_new), .ew_new(ew_new), .eu_new(eu_new), .ev(ev_new));
 
     // ------------------------------------------------------------------ stages 5+A..D: delay, write-back
     reg [ZW-1:0] z [0:NPAD];
     integer kz;
     always @(posedge clk) begin
-        z[0] <= {ra_ctl[CTW-1] && !rst, ra_ctl[CTW-2:0], u_new, w_new, ev_new};
+        z[0] <= {ew_new[EWB-1:0], eu_new[EUB-1:0], ra_ctl[CTW-1] && !rst, ra_ctl[CTW-2:0], u_new, w_new, ev_new};
         for (kz = 1; kz <= NPAD; kz = kz + 1)
             z[kz] <= rst ? {ZW{1'b0}} : z[kz-1];
     end
     wire [ZW-1:0] wb = z[NPAD];
-    wire wb_v = wb[ZW-1];
-    wire wb_e = wb[ZW-4];
+    localparam integer ZT = ZW - EWB - EUB;     // the control and state fields below the remainders
+    wire wb_v = wb[ZT-1];
+    wire wb_e = wb[ZT-4];
+    wire [EWB-1:0] wb_ew = wb[ZT + EUB +: EWB];
+    wire [EUB-1:0] wb_eu = wb[ZT +: EUB];
     wire [31:0] wb_p = {{(32-LWB){1'b0}}, wb[SB+VB+2+RWB+CLWB +: LWB]};
     wire [31:0] wb_r = {{(32-RWB){1'b0}}, wb[SB+VB+2+CLWB +: RWB]};
     wire [31:0] wb_cl = {{(32-CLWB){1'b0}}, wb[SB+VB+2 +: CLWB]};
+    wire [31:0] wb_ea = (EF != 0) ? (wb_p * ROWS + wb_r) * SW + wb_cl : 32'd0;
     wire [SB-1:0] wb_u = wb[VB+2 +: SB];
     wire [VB-1:0] wb_w = wb[2 +: VB];
     wire [1:0] wb_ev = wb[1:0];
@@ -534,9 +555,17 @@ module cnn_pe (
             um[maddr(1, ld_p32, ld_r32, ld_cl32)] <= ld_u;
             wm[maddr(0, ld_p32, ld_r32, ld_cl32)] <= ld_w;
             wm[maddr(1, ld_p32, ld_r32, ld_cl32)] <= ld_w;
+            if (EF != 0) begin                  // a loaded state starts with no remainders
+                ewm[(ld_p32 * ROWS + ld_r32) * SW + ld_cl32] <= {EWB{1'b0}};
+                eum[(ld_p32 * ROWS + ld_r32) * SW + ld_cl32] <= {EUB{1'b0}};
+            end
         end else if (wb_v) begin
             um[maddr(bank ? 0 : 1, wb_p, wb_r, wb_cl)] <= wb_u;
             wm[maddr(bank ? 0 : 1, wb_p, wb_r, wb_cl)] <= wb_w;
+            if (EF != 0) begin
+                ewm[wb_ea] <= wb_ew;
+                eum[wb_ea] <= wb_eu;
+            end
         end
     end
 
@@ -575,7 +604,8 @@ module cnn_pe (
     end
 
     // bits of the 32-bit index arithmetic above that the narrower fields do not need
-    wire unused = &{1'b0, fix_cell32, ini_ent, ini_p32, tm_cell32, cur_cell, a_p, a_cell, 1'b0};
+    wire unused = &{1'b0, fix_cell32, ini_ent, ini_p32, tm_cell32, cur_cell, a_p, a_cell, r_ea, wb_ea, ew_new, eu_new,
+                    1'b0};
 endmodule
 
 `default_nettype wire

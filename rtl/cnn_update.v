@@ -6,6 +6,10 @@
 //                 KIND 0) or the old w (forward Euler, KIND 1)           (events 2, 3)
 //   first order:  x' = cast(a -> state), clipped to [-1, 1] for FSR (KIND 3); w kept (event 2)
 // ev = number of casts that saturated or wrapped (0..3), as cnn_array/models/fixed.py counts.
+// EF = 1 (noise_shaping: error_feedback, second order): the accumulator gets the remainder ew of
+// the previous velocity cast before the fit, s gets the remainder eu of the previous w -> u cast,
+// and each cast's new remainder (0 after a saturated or wrapped cast, or when it drops no bits)
+// goes out as ew_new / eu_new (fixedpoint.kernels.ef_remainder).
 `default_nettype none
 
 module cnn_update #(
@@ -18,13 +22,18 @@ module cnn_update #(
     parameter integer AF    = 38,  // accumulator fractional bits
     parameter integer RMODE = 6,
     parameter integer OMODE = 0,
-    parameter integer AMODE = 0
+    parameter integer AMODE = 0,
+    parameter integer EF    = 0    // error-feedback rounding
 ) (
     input  wire signed [63:0]   acc,
     input  wire signed [SB-1:0] u_old,
     input  wire signed [VB-1:0] w_old,
+    input  wire signed [63:0]   ew_old,
+    input  wire signed [63:0]   eu_old,
     output reg  signed [SB-1:0] u_new,
     output reg  signed [VB-1:0] w_new,
+    output reg  signed [63:0]   ew_new,
+    output reg  signed [63:0]   eu_new,
     output reg  [1:0]           ev
 );
     `include "cnn_fixed.vh"
@@ -37,7 +46,9 @@ module cnn_update #(
     reg signed [63:0] step_w, sum, one, x;
 
     always @* begin
-        a_r = fx_fit(acc, AB, AMODE);
+        a_r = fx_fit((EF != 0 && SECOND != 0) ? acc + ew_old : acc, AB, AMODE);
+        ew_new = 64'sd0;
+        eu_new = 64'sd0;
         c_r = 66'd0;
         d_r = 66'd0;
         u_r = 66'd0;
@@ -51,7 +62,14 @@ module cnn_update #(
             c_r = fx_cast(a_r[63:0], D_ACC, VB, RMODE, OMODE);
             w_new = c_r[VB-1:0];
             step_w = (KIND == 0) ? c_r[63:0] : {{(64-VB){w_old[VB-1]}}, w_old};
+            if (EF != 0) begin
+                if (D_ACC > 0 && c_r[65:64] == 2'd0)
+                    ew_new = a_r[63:0] - (c_r[63:0] <<< D_ACC);
+                step_w = step_w + eu_old;
+            end
             d_r = fx_cast(step_w, D_W, SB, RMODE, OMODE);
+            if (EF != 0 && D_W > 0 && d_r[65:64] == 2'd0)
+                eu_new = step_w - (d_r[63:0] <<< D_W);
             sum = {{(64-SB){u_old[SB-1]}}, u_old} + d_r[63:0];
             u_r = fx_fit(sum, SB, OMODE);
             u_new = u_r[SB-1:0];

@@ -64,7 +64,10 @@ class Datapath:
     accumulator's fractional bits; ``d``: bits the accumulator -> output cast drops (output =
     velocity word for second-order cells, state word for first-order cells); ``dv``: bits the
     w -> u cast drops; ``s_*``, ``v_*``, ``a_*``: raw (lo, hi, width) of the state, velocity and
-    accumulator words; ``one``: 1.0 in raw state words.
+    accumulator words; ``one``: 1.0 in raw state words; ``ef``: error-feedback rounding
+    (``noise_shaping: error_feedback``, second-order cells): the remainder of the velocity cast
+    (accumulator LSBs) and of the w -> u cast (velocity LSBs) are kept per cell and added before
+    the same cast in the next step (docs/fixed_point_model.md, "Error-feedback rounding").
     """
 
     kind: int
@@ -85,6 +88,7 @@ class Datapath:
     a_hi: int
     a_bits: int
     one: int
+    ef: bool = False
 
     @property
     def second_order(self) -> bool:
@@ -120,4 +124,5 @@ def datapath(kind: str, integrator: str, formats, tap_shift: int = 0) -> Datapat
         d=af - out.frac_bits, dv=f.vel.frac_bits - f.state.frac_bits,
         s_lo=f.state.min_raw, s_hi=f.state.max_raw, s_bits=f.state.word_bits,
         v_lo=f.vel.min_raw, v_hi=f.vel.max_raw, v_bits=f.vel.word_bits,
-        a_lo=acc.min_raw, a_hi=acc.max_raw, a_bits=acc.word_bits, one=1 << f.state.frac_bits)
+        a_lo=acc.min_raw, a_hi=acc.max_raw, a_bits=acc.word_bits, one=1 << f.state.frac_bits,
+        ef=kind == "second_order" and f.noise_shaping == "error_feedback")

@@ -37,11 +37,13 @@ from templates.cards import Card
 from templates.datapath import Boundary, Datapath, datapath
 from templates.template import GRID_SLOTS, Template
 
-__all__ = ["BOUNDARY_RULES", "ChipFormats", "FIRST_ORDER_INTEGRATORS", "grid_boundary", "grid_table", "Program",
+__all__ = ["BOUNDARY_RULES", "ChipFormats", "NOISE_SHAPINGS", "TAP_SCALINGS",
+           "FIRST_ORDER_INTEGRATORS", "grid_boundary", "grid_table", "Program",
            "program", "program_card", "QuantReport", "SECOND_ORDER_INTEGRATORS"]
 
 SECOND_ORDER_INTEGRATORS = ("symplectic_euler", "forward_euler")
 TAP_SCALINGS = ("none", "auto")
+NOISE_SHAPINGS = ("none", "error_feedback")
 FIRST_ORDER_INTEGRATORS = ("chua_yang", "fsr")
 
 
@@ -59,8 +61,12 @@ class ChipFormats:
     coef_rounding: str = "half_even"  # coefficient quantization
     acc_overflow: str = "saturate"    # accumulator fit
     tap_scaling: str = "none"         # "auto": tap words get their own binary point per program (block scaling)
+    noise_shaping: str = "none"       # "error_feedback": each cast's remainder carried into the next step
 
     def __post_init__(self) -> None:
+        if self.noise_shaping not in NOISE_SHAPINGS:
+            raise ValueError(f"chip {self.name}: noise_shaping must be one of {', '.join(NOISE_SHAPINGS)}, "
+                             f"got {self.noise_shaping!r}")
         if self.tap_scaling not in TAP_SCALINGS:
             raise ValueError(f"chip {self.name}: tap_scaling must be one of {', '.join(TAP_SCALINGS)}, "
                              f"got {self.tap_scaling!r}")
@@ -335,6 +341,9 @@ def program_card(card: Card, u: np.ndarray, chip: ChipFormats, h: float | None =
     if integrator not in FIRST_ORDER_INTEGRATORS:
         raise ValueError(f"unknown integrator {integrator!r} for first-order cells; valid: "
                          f"{', '.join(FIRST_ORDER_INTEGRATORS)}")
+    if chip.noise_shaping != "none":
+        raise ValueError(f"chip {chip.name}: noise_shaping {chip.noise_shaping} applies to second-order "
+                         "(deformation) cells; run image templates on a chip with noise_shaping: none")
     h = card.h if h is None else float(h)
     if not (np.isfinite(h) and h > 0):
         raise ValueError(f"step h={h!r} must be a positive number of tau")

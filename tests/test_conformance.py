@@ -53,7 +53,8 @@ from templates.material import Material
 from templates.nets import Net, plane
 from templates.program import program
 from templates.template import assemble
-from tests.randprog import random_deformation, random_first_order, random_microarch, random_net_program, random_state
+from tests.randprog import (random_deformation, random_first_order, random_formats, random_microarch, random_net_program,
+                            random_state)
 
 REFERENCE = ("fixed", {"backend": "csr"})
 DIGITAL = [("fixed", {"backend": "stencil"}), ("cycle", {"path": "compiled"}), ("cycle", {"path": "interpreted"})]
@@ -158,25 +159,47 @@ def _block_scaled() -> Case:
                 30, loads, x0, w0)
 
 
-def _family_grid() -> Case:
+def _family_grid(factor: float = 0.9, noise_shaping: str = "none") -> Case:
     """A generated net of the precision family (a jittered 6 x 6 grid, elastic operator, nu 0.45,
     E 5 kPa, left edge clamped, 0.02 N at the far corner) on falcon-fpga with block-scaled taps at
     0.9 of the stable step, where plain taps would saturate and block scaling gives them fewer
     fractional bits (tap_shift < 0); from rest, P = 2, K = 3."""
     falcon = load_chip("falcon-fpga")
-    fm = dataclasses.replace(falcon.formats, tap_scaling="auto")
+    fm = dataclasses.replace(falcon.formats, tap_scaling="auto", noise_shaping=noise_shaping)
     mat = dataclasses.replace(MAT, E=5.0e3, nu=0.45)
     net = plane(6, 6, (0.1, 0.1), jitter=0.24, seed=3)
     t = assemble(net, mat, "elastic", fixed=np.arange(0, 36, 6))
     corner = int(np.argmax(net.V[:, 0] + net.V[:, 1]))
     F = np.zeros((3, 36))
     F[0, corner] = 0.02
-    prog = program(t, fm, 0.9 * step_stability(t, mat.damping, "symplectic_euler").h_max, "symplectic_euler",
+    prog = program(t, fm, factor * step_stability(t, mat.damping, "symplectic_euler").h_max, "symplectic_euler",
                    u_max=float(np.abs(equilibrium(t, F)).max()), f_max=0.02)
-    assert prog.tap_shift < 0
+    assert (prog.tap_shift < 0) == (factor > 0.5)
     ma = dataclasses.replace(falcon.microarch, pes=2, multipliers_per_pe=3)
     loads = Loads(np.array([corner]), np.array([[0.02, 0.0, 0.0]]), ({"kind": "step"},))
     return Case("family-grid", program_problem(prog, _chip(prog, ma, "family-grid"), loads, "family-grid"), 30, loads)
+
+
+def _error_feedback(integ: str, modes: tuple[str, str, str], seed: int) -> Case:
+    """A 4 x 5 x 3 random net with error-feedback rounding (noise_shaping: error_feedback) in a
+    random arithmetic with the given integrator and (rounding, overflow, accumulator overflow)
+    modes, from random words; P = 2, K = 3 (small enough for the interpreter and the RTL)."""
+    rng = np.random.default_rng(seed)
+    fm = dataclasses.replace(random_formats(rng, modes), noise_shaping="error_feedback", tap_scaling="none")
+    prog = random_net_program(rng, 4, 5, fm, integ)
+    assert prog.datapath.ef and prog.datapath.dv > 0          # both remainders in play
+    ma = dataclasses.replace(load_chip("falcon-fpga").microarch, pes=2, multipliers_per_pe=3)
+    loads = _random_loads(rng, prog)
+    x0, w0 = random_state(rng, prog)
+    name = f"error-feedback-{integ}-{modes[0]}"
+    return Case(name, program_problem(prog, _chip(prog, ma, name), loads, name), 30, loads, x0, w0)
+
+
+def _family_grid_ef() -> Case:
+    """The family-grid net on falcon-fpga with block-scaled taps and error feedback at 1/20 of the
+    stable step (where the deadband rules without it), from rest."""
+    c = _family_grid(0.05, "error_feedback")
+    return dataclasses.replace(c, id="family-grid-ef")
 
 
 def _general_mesh() -> Case:
@@ -210,6 +233,10 @@ CASES = {
     "small-2nd": _small,
     "block-scaled-2nd": _block_scaled,
     "family-grid": _family_grid,
+    "family-grid-ef": _family_grid_ef,
+    "error-feedback-symplectic": functools.partial(_error_feedback, "symplectic_euler", ("floor", "wrap", "wrap"), 210),
+    "error-feedback-forward": functools.partial(_error_feedback, "forward_euler", ("half_away", "saturate_sym",
+                                                                                   "saturate"), 210),
     "general-mesh": _general_mesh,
     **{f"scene-{n}": functools.partial(_scene, n) for n in scene_names()},
 }
@@ -347,7 +374,8 @@ def test_the_random_cases_cover_what_the_suite_claims():
             ("block_scaled", False)} <= seen, seen
 
 
-RTL_CASES = ["small-2nd", "block-scaled-2nd", "family-grid", "random-1st-4003-fixed"]
+RTL_CASES = ["small-2nd", "block-scaled-2nd", "family-grid", "family-grid-ef", "error-feedback-symplectic",
+             "error-feedback-forward", "random-1st-4003-fixed"]
 
 
 @pytest.mark.rtl

@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from fixedpoint import Format, OVERFLOW, ROUNDING
-from templates.program import TAP_SCALINGS, ChipFormats
+from templates.program import NOISE_SHAPINGS, TAP_SCALINGS, ChipFormats
 from cnn_array.microarch import MicroArch
 from cnn_array.schema import Doc
 
@@ -56,7 +56,7 @@ def load_chip(name_or_path: str | Path) -> Chip:
     if kind == "digital":
         ar = doc.sub("arithmetic")
         ar.check_keys({"state", "coef", "velocity", "acc_bits", "rounding", "overflow", "coef_rounding",
-                       "acc_overflow", "tap_scaling"})
+                       "acc_overflow", "tap_scaling", "noise_shaping"})
         try:
             formats = ChipFormats(
                 name=doc.text("name"), state=_format(ar, "state"), coef=_format(ar, "coef"),
@@ -66,7 +66,8 @@ def load_chip(name_or_path: str | Path) -> Chip:
                 overflow=ar.text("overflow", "saturate", choices=OVERFLOW),
                 coef_rounding=ar.text("coef_rounding", "half_even", choices=ROUNDING),
                 acc_overflow=ar.text("acc_overflow", "saturate", choices=OVERFLOW),
-                tap_scaling=ar.text("tap_scaling", "none", choices=TAP_SCALINGS))
+                tap_scaling=ar.text("tap_scaling", "none", choices=TAP_SCALINGS),
+                noise_shaping=ar.text("noise_shaping", "none", choices=NOISE_SHAPINGS))
         except ValueError as exc:
             msg = str(exc)
             raise ValueError(msg if msg.startswith(doc.where) else f"{doc.where}: arithmetic: {msg}") from None

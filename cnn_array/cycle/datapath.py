@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from fixedpoint.kernels import cast_word, fit_word
+from fixedpoint.kernels import cast_word, ef_remainder, fit_word
 from fixedpoint.modes import EV_NONE
 from cnn_array.cycle.hdl import Module, wrap64
 from cnn_array.cycle.schedule import TAP_INPUT, TAP_SELF, Schedule
@@ -63,6 +63,9 @@ class PE(Module):
         self.w_bank = self.mem("w_bank", (2, L, M, self.width + 2))
         self.bias = self.mem("bias_mem", (L, p.n_cells))       # addressed by cell; holds the stripe's
         self.events = self.mem("event_mem", (p.n_cells,))
+        # error-feedback remainders (velocity cast, w -> u cast) per cell and layer, read by the
+        # round stage and written back with the state words (noise_shaping: error_feedback)
+        self.ef = self.mem("ef_mem", (2, L, p.n_cells)) if s.dp.ef else None
         self.bias.data[:, self.cells] = p.bias[:, self.cells]
         T = s.n_taps
         if s.streamed:                                         # per swept cell and layer: T_p words
@@ -107,6 +110,8 @@ class PE(Module):
         self.rnd_u = self.reg("rnd_u", 64)
         self.rnd_w = self.reg("rnd_w", 64)
         self.rnd_events = self.reg("rnd_events", 2)
+        self.rnd_ew = self.reg("rnd_ew", 64)
+        self.rnd_eu = self.reg("rnd_eu", 64)
         self.wb_valid = self.wire("wb_valid", 1)
         self.wb_addr = self.wire("wb_addr", 32)
         self.wb_layer = self.wire("wb_layer", 8)
@@ -133,6 +138,16 @@ class PE(Module):
             for b in (0, 1):
                 self.x_bank.data[b, :, :, self.lcol(col)] = xs[:, :, col]
                 self.w_bank.data[b, :, :, self.lcol(col)] = ws[:, :, col]
+
+    def load_ef(self, e: np.ndarray) -> None:
+        """Reset: the error-feedback memory holds the remainders ``e`` (2, L, n) of the stripe's cells."""
+        if self.ef is not None:
+            self.ef.data[:, :, self.cells] = e[:, :, self.cells]
+
+    def peek_ef(self, e: np.ndarray) -> None:
+        """Backdoor read of the stripe's error-feedback remainders into ``e`` (2, L, n)."""
+        if self.ef is not None:
+            e[:, :, self.cells] = self.ef.data[:, :, self.cells]
 
     def peek_state(self, bank: int, x: np.ndarray, w: np.ndarray) -> None:
         """Backdoor read of bank ``bank``'s stripe into x, w (L, n) (testbench; costs no cycles)."""
@@ -262,12 +277,21 @@ class PE(Module):
         rmode, omode, aomode = self.modes
         s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits = self.fmt
         xold, wold = self.acc.q("xold"), self.acc.q("wold")
-        acc, ev1 = fit_word(self.acc_value.q, a_lo, a_hi, a_bits, aomode)
+        acc = self.acc_value.q
+        if self.ef is not None:
+            where = (self.acc.q("layer"), self.acc.q("cell"))
+            acc += self.ef.read((0, *where))
+        acc, ev1 = fit_word(acc, a_lo, a_hi, a_bits, aomode)
         ev3 = EV_NONE
         if s.second_order:
             new, ev2 = cast_word(acc, s.dp.d, v_lo, v_hi, v_bits, rmode, omode)
             step_w = new if s.dp.kind == KIND_SYMPLECTIC else wold
+            if self.ef is not None:
+                self.rnd_ew.d = int(ef_remainder(acc, new, s.dp.d, ev2))
+                step_w = step_w + self.ef.read((1, *where))
             du, ev4 = cast_word(step_w, s.dp.dv, s_lo, s_hi, s_bits, rmode, omode)
+            if self.ef is not None:
+                self.rnd_eu.d = int(ef_remainder(step_w, du, s.dp.dv, ev4))
             u, ev3 = fit_word(xold + int(du), s_lo, s_hi, s_bits, omode)
             ev3 = ev3 if ev3 != EV_NONE else ev4
             w = new
@@ -291,6 +315,9 @@ class PE(Module):
         r, c = divmod(cell, self.s.cols)
         self.x_bank.write((wsel, layer, r, self.lcol(c)), self.rnd_u.q)
         self.w_bank.write((wsel, layer, r, self.lcol(c)), self.rnd_w.q)
+        if self.ef is not None:
+            self.ef.write((0, layer, cell), self.rnd_ew.q)
+            self.ef.write((1, layer, cell), self.rnd_eu.q)
         ev = self.rnd_events.q
         if ev:
             self.events.write(cell, self.events.read(cell) + ev)

@@ -38,6 +38,11 @@ class CycleState:
     steps: int = 0
     events_per_cell: np.ndarray | None = None
     events_per_step: list = field(default_factory=list)
+    e: np.ndarray | None = None          # (2, L, n) error-feedback remainders (zeros without it)
+
+    def __post_init__(self) -> None:
+        if self.e is None:
+            self.e = np.zeros((2,) + self.x.shape, np.int64)
 
 
 class CycleModel:
@@ -94,7 +99,8 @@ class CycleModel:
         rx = np.zeros((steps if record_states else 0, L, n), np.int64)
         rw = np.zeros_like(rx)
         walker(s.dp, int(ma.multipliers_per_pe), int(ma.template_words_per_cycle), bool(s.streamed))(
-            steps, self._sched, (s.coef_words, p.input_coef, p.bias), (state.x, state.w, state.force, state.last_words),
+            steps, self._sched, (s.coef_words, p.input_coef, p.bias),
+            (state.x, state.w, state.force, state.last_words, state.e),
             (lc, lw), (s.halo_cycles, s.fill_cycles, ma.barrier_cycles, ma.bus_latency_cycles,
                        float(ma.bus_words_per_cycle)),
             (rec, rx, rw), (int(trace_every), tc, tu, tw), state.events_per_cell)
@@ -124,11 +130,12 @@ class CycleModel:
             st = m.initial() if state is None else CycleState(state.x.copy(), state.w.copy(), state.force.copy(),
                                                               None if state.last_words is None else
                                                               state.last_words.copy(), 0,
-                                                              np.zeros(self.prog.n_cells, np.int64), [])
+                                                              np.zeros(self.prog.n_cells, np.int64), [],
+                                                              state.e.copy())
             tr = m.advance(st, 1, load_cells, load_words)
             out.append((tr, st))
         (ta, sa), (tb, sb) = out
-        if not (np.array_equal(sa.x, sb.x) and np.array_equal(sa.w, sb.w)):
+        if not (np.array_equal(sa.x, sb.x) and np.array_equal(sa.w, sb.w) and np.array_equal(sa.e, sb.e)):
             raise RuntimeError("pruned and unpruned schedules gave different state words")
         a, b = pr.schedule, un.schedule
         bits = self.prog.formats.coef.word_bits

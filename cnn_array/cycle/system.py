@@ -176,7 +176,8 @@ class Controller(Module):
 class Chip(Module):
     """The whole chip: controller, host bus, halo network, input memory and P processing elements."""
 
-    def __init__(self, s: Schedule, x: np.ndarray, w: np.ndarray, force: np.ndarray, writes: list, steps: int):
+    def __init__(self, s: Schedule, x: np.ndarray, w: np.ndarray, force: np.ndarray, writes: list, steps: int,
+                 e: np.ndarray | None = None):
         super().__init__("chip")
         self.inmem = self.add(InputMemory(s))
         self.inmem.force.data[:] = force
@@ -187,6 +188,8 @@ class Chip(Module):
         for pe in self.pes:
             self.add(pe)
             pe.load_state(x, w)
+            if e is not None:
+                pe.load_ef(e)
         self.ctl.reset()
 
 
@@ -211,7 +214,7 @@ def interpret(s: Schedule, state, steps: int, load_cells: np.ndarray, load_words
     """Clock the chip through ``steps`` steps in place on ``state``; returns a ``CycleTrace``."""
     L, n = s.n_layers, s.n_cells
     writes = host_writes(load_cells, load_words, state.last_words)
-    chip = Chip(s, state.x, state.w, state.force, writes, steps)
+    chip = Chip(s, state.x, state.w, state.force, writes, steps, state.e)
     rec = np.zeros((steps, len(FIELDS)), np.int64)
     xs = np.zeros((steps if record_states else 0, L, n), np.int64)
     ws = np.zeros_like(xs)
@@ -242,6 +245,7 @@ def interpret(s: Schedule, state, steps: int, load_cells: np.ndarray, load_words
     state.x[:], state.w[:] = x, w
     state.force[:] = chip.inmem.force.data
     for pe in chip.pes:
+        pe.peek_ef(state.e)
         state.events_per_cell += pe.events.data
     state.steps += steps
     state.events_per_step.extend(rec[:, FIELDS.index("events")].tolist())

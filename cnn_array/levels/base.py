@@ -64,7 +64,8 @@ class State:
     ``x``, ``w``: (L, n) arrays in the level's own units: raw int64 words for digital levels, float64
     otherwise (u and w = h v in m for deformation cells, x for first-order cells); ``steps``: steps
     done; ``events_per_cell``: saturation / wrap events per cell (digital levels); ``engine`` and
-    ``inner``: the level's model object and its own state (private to the level).
+    ``inner``: the level's model object and its own state (private to the level); ``e``: a digital
+    level's error-feedback remainders, part of the chip state like x and w.
     """
 
     problem: Problem
@@ -76,6 +77,7 @@ class State:
     engine: Any = None
     inner: Any = None
     extra: dict = field(default_factory=dict)
+    e: np.ndarray | None = None      # digital levels: (2, L, n) error-feedback remainders (zeros without it)
 
 
 @dataclass

@@ -58,7 +58,7 @@ class CycleLevel(Level):
         x = problem.initial_words() if x is None else x
         inner = cm.initial(x, w)
         return State(problem, self.name, inner.x, inner.w, 0, inner.events_per_cell, cm, inner,
-                     extra={"records": []})
+                     extra={"records": []}, e=inner.e)
 
     def advance(self, state: State, steps: int, loads: Loads | None = None, record: Record = NOTHING) -> Trace:
         cm: CycleModel = state.engine
@@ -124,7 +124,8 @@ class CycleLevel(Level):
 
 
 def _copy(st: CycleState) -> CycleState:
-    return CycleState(st.x.copy(), st.w.copy(), st.force.copy(), None, 0, np.zeros_like(st.events_per_cell), [])
+    return CycleState(st.x.copy(), st.w.copy(), st.force.copy(), None, 0, np.zeros_like(st.events_per_cell), [],
+                      st.e.copy())
 
 
 def _check_vcd(cm: CycleModel, start: CycleState, vcd: str, vcd_steps: int, cells, words, ref: CycleTrace) -> dict:

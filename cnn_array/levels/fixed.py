@@ -48,6 +48,9 @@ class FixedLevel(Level):
         if why:
             return why
         if self.options["backend"] == "stencil" and not StencilModel.applicable(problem.program):
+            if problem.program.datapath.ef:
+                return ("the stencil back end does not carry error-feedback remainders (noise_shaping: "
+                        "error_feedback); use backend csr (the same words)")
             return ("the stencil back end needs a grid program with per-axis boundary rules; "
                     "use backend csr (any net)")
         return None
@@ -66,7 +69,7 @@ class FixedLevel(Level):
         x = problem.initial_words() if x is None else x
         inner = eng.initial(x, w)
         inner.events_per_step = None            # the trace carries per-step events
-        return State(problem, self.name, inner.x, inner.w, 0, inner.events_per_cell, eng, inner)
+        return State(problem, self.name, inner.x, inner.w, 0, inner.events_per_cell, eng, inner, e=inner.e)
 
     def advance(self, state: State, steps: int, loads: Loads | None = None, record: Record = NOTHING) -> Trace:
         prog: Program = state.problem.program

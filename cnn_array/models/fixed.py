@@ -20,7 +20,7 @@ from functools import cache
 import numpy as np
 from numba import njit
 
-from fixedpoint.kernels import cast_word, fit_word
+from fixedpoint.kernels import cast_word, ef_remainder, fit_word
 from fixedpoint.modes import EV_NONE
 from templates.datapath import KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC
 from templates.program import Program
@@ -69,20 +69,21 @@ def record_trace(k, x, w, trace):
 
 
 @cache
-def _kernel(modes: tuple[int, int, int, int]):
-    """Compile the step loop for one cell kind and one set of modes (``Datapath.modes``, frozen in);
-    the word formats (``Datapath.consts``) are run-time values, so a study sweeping widths
-    compiles once per cell kind and mode set."""
+def _kernel(modes: tuple[int, int, int, int], ef: bool = False):
+    """Compile the step loop for one cell kind and one set of modes (``Datapath.modes``, frozen in)
+    and error feedback on or off (``Datapath.ef``); the word formats (``Datapath.consts``) are
+    run-time values, so a study sweeping widths compiles once per cell kind and mode set."""
     kind, rmode, omode, acc_omode = modes
 
     @njit(cache=True)
     def run(steps, taps, dp, state, loads, trace, events):
-        """Advance ``steps`` steps in place on state = (x, w); taps = (indptr, src, coef,
-        self_coef, input_coef, bias, fixed); loads = (cells, words (steps, n_loads, L));
+        """Advance ``steps`` steps in place on state = (x, w, e), e (2, L, n) the error-feedback
+        remainders (velocity cast, w -> u cast; untouched without ``ef``); taps = (indptr, src,
+        coef, self_coef, input_coef, bias, fixed); loads = (cells, words (steps, n_loads, L));
         events = (per step, per cell) counters."""
         indptr, src, coef, self_coef, input_coef, bias, fixed = taps
         sh_u, sh_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = dp
-        x, w = state
+        x, w, e_reg = state
         load_cells, load_words = loads
         ev_step, ev_cell = events
         L, n = x.shape
@@ -122,6 +123,8 @@ def _kernel(modes: tuple[int, int, int, int]):
                         for e in range(indptr[r], indptr[r + 1]):
                             base += coef[e] * np.int64(xf[src[e]])
                         acc = (base << sh_u) + ((self_coef[p, i] * np.int64(w[p, i])) << sh_w)
+                        if ef:
+                            acc += e_reg[0, p, i]
                     acc, ev1 = fit_word(acc, a_lo, a_hi, a_bits, acc_omode)
                     ev3 = EV_NONE
                     if kind >= 2:
@@ -132,7 +135,12 @@ def _kernel(modes: tuple[int, int, int, int]):
                         new, ev2 = cast_word(acc, d, v_lo, v_hi, v_bits, rmode, omode)
                         wn[p, i] = new
                         step_w = new if kind == KIND_SYMPLECTIC else np.int64(w[p, i])
+                        if ef:
+                            e_reg[0, p, i] = ef_remainder(acc, new, d, ev2)
+                            step_w += e_reg[1, p, i]
                         du, ev4 = cast_word(step_w, dv, s_lo, s_hi, s_bits, rmode, omode)
+                        if ef:
+                            e_reg[1, p, i] = ef_remainder(step_w, du, dv, ev4)
                         xn[p, i], ev3 = fit_word(np.int64(x[p, i]) + du, s_lo, s_hi, s_bits, omode)
                         ev3 = ev3 if ev3 != EV_NONE else ev4
                     e = (ev1 != EV_NONE) + (ev2 != EV_NONE) + (ev3 != EV_NONE)
@@ -185,6 +193,7 @@ class FixedState:
     events_per_cell: np.ndarray | None = None
     events_per_step: list | None = None
     last_events: np.ndarray | None = None
+    e: np.ndarray | None = None          # (2, L, n) error-feedback remainders (zeros without it)
 
     def book(self, steps: int, events: np.ndarray) -> None:
         """Count ``steps`` steps done and their per-step ``events``."""
@@ -201,7 +210,7 @@ class FixedModel:
         self.prog = prog
         self.taps = build_taps(prog.nbr, prog.coef, pruned=pruned)
         self.dp = prog.datapath
-        self._run = _kernel(self.dp.modes)
+        self._run = _kernel(self.dp.modes, self.dp.ef)
         self._taps = (self.taps.indptr, self.taps.src, self.taps.coef, prog.self_coef, prog.input_coef, prog.bias,
                       prog.fixed)
 
@@ -215,7 +224,7 @@ class FixedModel:
         L, n = self.prog.n_layers, self.prog.n_cells
         x = np.zeros((L, n), np.int64) if x0 is None else np.array(x0, dtype=np.int64).reshape(L, n)
         w = np.zeros((L, n), np.int64) if w0 is None else np.array(w0, dtype=np.int64).reshape(L, n)
-        return FixedState(x, w, 0, np.zeros(n, np.int64), [])
+        return FixedState(x, w, 0, np.zeros(n, np.int64), [], e=np.zeros((2, L, n), np.int64))
 
     def force_words(self, forces: np.ndarray) -> np.ndarray:
         """Quantize forces (..., L) in newtons into input words (``Program.force_words``)."""
@@ -232,7 +241,8 @@ class FixedModel:
         lc, lw = load_arrays(load_cells, load_words, steps, L, self.prog.n_cells)
         tc, tu, tw = trace_buffers(trace_cells, trace_every, steps, L)
         ev_step = np.zeros(steps, np.int64)
-        self._run(steps, self._taps, self.dp.consts, (state.x, state.w), (lc, lw), (int(trace_every), tc, tu, tw),
+        self._run(steps, self._taps, self.dp.consts, (state.x, state.w, state.e), (lc, lw),
+                  (int(trace_every), tc, tu, tw),
                   (ev_step, state.events_per_cell))
         state.book(steps, ev_step)
         return tu, tw

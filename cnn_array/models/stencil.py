@@ -378,6 +378,8 @@ class StencilModel:
         bnd = grid_boundary(prog.nbr, prog.grid) if prog.grid is not None else None
         if bnd is None:
             raise ValueError("stencil model: the program is not a grid with per-axis boundary rules; use FixedModel")
+        if prog.datapath.ef:
+            raise ValueError("stencil model: error feedback (noise_shaping: error_feedback) runs on FixedModel only")
         self.prog = prog
         self.dp = prog.datapath
         R, C = self.rows, self.cols = prog.grid
@@ -546,8 +548,9 @@ class StencilModel:
 
     @staticmethod
     def applicable(prog: Program) -> bool:
-        """Whether the program can run on the stencil path."""
-        return prog.grid is not None and grid_boundary(prog.nbr, prog.grid) is not None
+        """Whether the program can run on the stencil path: a grid with per-axis boundary rules and
+        no error feedback (its remainders are carried by the CSR back end only)."""
+        return prog.grid is not None and grid_boundary(prog.nbr, prog.grid) is not None and not prog.datapath.ef
 
     # the same state words and input quantization as the CSR model (they depend on the program only)
     def left_out(self) -> list[str]:

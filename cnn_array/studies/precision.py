@@ -110,7 +110,7 @@ def _net_spec(d: Doc) -> dict:
     return {"name": d.text("name"), "kind": kind, "seed": int(d.number("seed", 0, integer=True)), **spec}
 
 
-_CHIP_OVERRIDES = ("tap_scaling", "velocity", "acc_bits")     # arithmetic keys a family may change
+_CHIP_OVERRIDES = ("tap_scaling", "noise_shaping", "velocity", "acc_bits")   # arithmetic keys a family may change
 
 
 def _chip_spec(x, d: Doc, i: int) -> dict:
@@ -118,13 +118,15 @@ def _chip_spec(x, d: Doc, i: int) -> dict:
     if isinstance(x, str):
         return {"chip": x}
     e = Doc(x, d.where, f"chips[{i}]") if isinstance(x, dict) else d.fail(
-        f"chips[{i}]", "a chip name or {chip: NAME, tap_scaling: auto, velocity: s22.26, acc_bits: 52}", x)
+        f"chips[{i}]", "a chip name or {chip: NAME, tap_scaling: auto, noise_shaping: error_feedback, velocity: s22.26, acc_bits: 52}", x)
     e.check_keys({"chip", *_CHIP_OVERRIDES})
     from cnn_array.chips import load_chip
-    from templates.program import TAP_SCALINGS
+    from templates.program import NOISE_SHAPINGS, TAP_SCALINGS
     spec = {"chip": e.text("chip")}
     if e.has("tap_scaling"):
         spec["tap_scaling"] = e.text("tap_scaling", choices=TAP_SCALINGS)
+    if e.has("noise_shaping"):
+        spec["noise_shaping"] = e.text("noise_shaping", choices=NOISE_SHAPINGS)
     if e.has("velocity"):
         spec["velocity"] = e.text("velocity")
     if e.has("acc_bits"):
@@ -186,8 +188,9 @@ def tasks_of(pl: dict) -> list[Task]:
 def chip_label(chip: dict) -> str:
     """The name a case's chip goes by in the tables (``falcon-fpga+auto`` for a tap-scaling variant,
     ``+vel-s22.26``, ``+acc52`` for the other overrides)."""
-    return chip["chip"] + "".join(f"+{p}{chip[k]}" for k, p in (("tap_scaling", ""), ("velocity", "vel-"),
-                                                                 ("acc_bits", "acc")) if chip.get(k))
+    short = {"error_feedback": "ef", "none": "none", "auto": "auto"}
+    return chip["chip"] + "".join(f"+{p}{short.get(chip[k], chip[k])}" for k, p in (
+        ("tap_scaling", ""), ("noise_shaping", ""), ("velocity", "vel-"), ("acc_bits", "acc")) if chip.get(k))
 
 
 # ---------------------------------------------------------------- one case

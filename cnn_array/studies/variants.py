@@ -67,7 +67,7 @@ def describe(f: ChipFormats) -> dict:
     """JSON-able description of a ChipFormats (formats as strings like s18.14)."""
     return {"state": str(f.state), "coef": str(f.coef), "velocity": str(f.vel), "acc_bits": f.acc_bits,
             "rounding": f.rounding, "coef_rounding": f.coef_rounding, "overflow": f.overflow,
-            "acc_overflow": f.acc_overflow, "tap_scaling": f.tap_scaling}
+            "acc_overflow": f.acc_overflow, "tap_scaling": f.tap_scaling, "noise_shaping": f.noise_shaping}
 
 
 def from_description(name: str, d: dict) -> ChipFormats:
@@ -75,4 +75,5 @@ def from_description(name: str, d: dict) -> ChipFormats:
     return ChipFormats(name=name, state=Format.parse(d["state"]), coef=Format.parse(d["coef"]),
                        velocity=Format.parse(d["velocity"]), acc_bits=int(d["acc_bits"]),
                        rounding=d["rounding"], coef_rounding=d["coef_rounding"], overflow=d["overflow"],
-                       acc_overflow=d["acc_overflow"], tap_scaling=d.get("tap_scaling", "none"))
+                       acc_overflow=d["acc_overflow"], tap_scaling=d.get("tap_scaling", "none"),
+                       noise_shaping=d.get("noise_shaping", "none"))

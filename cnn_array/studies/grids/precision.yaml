@@ -18,6 +18,7 @@ dt_factor: [0.05, 0.5, 0.9]
 chips:
   - falcon-fpga
   - {chip: falcon-fpga, tap_scaling: auto}
+  - {chip: falcon-fpga, tap_scaling: auto, noise_shaping: error_feedback}
   - castle-asic
   - ideal-s28
 force: 0.02               # N
