@@ -15,8 +15,9 @@
   residual F - K u (float operator, dequantized state) displaces by at most ``static_tol`` of the
   static solution (``cnn_array.precision.Statics``; that displacement is the state's error
   against the exact static solution). Stopped moving: every velocity below ``steady_tol``, or on
-  a digital level words that did not change over a chunk, or whose mean speed over the chunk is
-  below it (words that flicker by an LSB in a limit cycle). Digital words that stop changing
+  a digital level words that did not change over a chunk, or that moved over it by less than
+  ``steady_tol`` x its duration or ``FLICKER_LSB`` state LSBs (words that flicker in a limit cycle
+  or under dither never get an instantaneous speed of 0). Digital words that stop changing
   away from the equilibrium are "frozen" (the run stops; the residual is kept); at the step
   limit without either it is "not reached". A level with a closed-form steady state (the exact level) jumps to it ("closed form");
 - **trace**: the recorded states (``Record``) converted to SI, with their times, per-step events
@@ -34,7 +35,9 @@ from cnn_array.loads import Loads
 from cnn_array.precision import DEFAULT_TOL, Statics
 from cnn_array.problem import Problem
 
-__all__ = ["Checks", "CHUNK", "chunk_length", "Driver", "growth_limit", "Outcome", "STORM_FRACTION"]
+__all__ = ["Checks", "CHUNK", "chunk_length", "Driver", "FLICKER_LSB", "growth_limit", "Outcome", "STORM_FRACTION"]
+
+FLICKER_LSB = 4            # digital words moving by at most this many state LSBs over a chunk are still
 
 CHUNK = 500                 # steps between run-time checks
 STORM_FRACTION = 0.1        # saturation events per cell update in a chunk that stop a run
@@ -172,6 +175,11 @@ class Driver:
             return None
         return tuple(np.array(a) for a in (self.state.x, self.state.w, self.state.e) if a is not None)
 
+    def _lsb_m(self) -> float:
+        """One state LSB of a second-order program, in metres (0 without a program)."""
+        prog = self.problem.program
+        return 0.0 if prog is None or prog.kind != "second_order" else float(prog.formats.state.lsb * prog.u_scale)
+
     def speed(self) -> float:
         """Largest |v| (m/s) of a second-order state (0 for first-order cells)."""
         _, v = self.level.to_si(self.state)
@@ -202,9 +210,9 @@ class Driver:
                 after = self._words()
                 frozen = before is not None and all(np.array_equal(a, b) for a, b in zip(before, after))
                 still = self.speed() < tol
-                if u0 is not None and not still:    # digital words may flicker by LSBs (a limit cycle):
+                if u0 is not None and not still:    # digital words may flicker by LSBs (a limit cycle, dither):
                     drift = np.abs(np.asarray(self.level.to_si(self.state)[0]) - u0).max(initial=0.0)
-                    still = drift / (k * self.problem.h) < tol          # their mean speed over the chunk
+                    still = drift < max(tol * k * self.problem.h, FLICKER_LSB * self._lsb_m())
                 if frozen or still:
                     self._residual = self.residual(loads)
                     if self._residual is None or self._residual["relative"] <= self.checks.static_tol:

@@ -155,9 +155,11 @@ def _chip_operator(prog: Program) -> sp.csr_matrix:
 def _deadband_residual(prog: Program) -> np.ndarray:
     """Rbar (L n,) state units: the largest |C u + b F| per cell a frozen state can keep. 0 with
     error feedback: a state whose words and remainders all stop changing has acc = w 2^d exactly
-    and w = 0, so C u + b F = 0: it sits at the chip's equilibrium (docs/precision.md)."""
+    and w = 0, so C u + b F = 0: it sits at the chip's equilibrium (docs/precision.md). 0 with
+    dither too: the offsets change every step, so no state stays inside the deadband (what the
+    state's flicker costs is measured after the run, by the residual)."""
     f = prog.formats
-    if prog.datapath.ef:
+    if prog.datapath.ef or prog.datapath.dither:
         return np.zeros(prog.n_layers * prog.n_cells)
     rho = 0.5 if f.rounding in _NEAREST else 1.0
     d = to_float(prog.self_coef, f.coef).ravel()

@@ -358,6 +358,7 @@ def rtl_params(prog: Program, ma: MicroArch, manifest: dict, steps: int, host_wo
         "BUS_NUM": num, "BUS_DEN": den,
         "SB": f.state.word_bits, "SF": f.state.frac_bits, "VB": f.vel.word_bits, "VF": f.vel.frac_bits,
         "CB": f.coef.word_bits, "CF": f.coef.frac_bits, "TK": prog.tap_shift, "EF": int(dp.ef),
+        "DITHER": int(dp.dither), "SEED": int(dp.seed),
         "AB": f.acc_bits, "KIND": dp.kind,
         "RMODE": dp.rounding, "OMODE": dp.overflow, "AMODE": dp.acc_overflow,
         "BND_R": int(Boundary.of(rr)), "BND_C": int(Boundary.of(cr)),

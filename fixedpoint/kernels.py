@@ -24,7 +24,7 @@ from fixedpoint.modes import (
     HALF_ZERO, SATURATE, SATURATE_SYM, TOWARD_ZERO, WRAP,
 )
 
-__all__ = ["array_kernels", "ArrayKernels", "cast_word", "ef_remainder", "fit_word", "quantize_scaled", "round_shift",
+__all__ = ["array_kernels", "ArrayKernels", "cast_word", "dither_offset", "ef_remainder", "fit_word", "quantize_scaled", "round_shift",
            "shift_left_fit", "wrap_word"]
 
 _MIN64 = np.int64(-(1 << 63))
@@ -137,6 +137,29 @@ def cast_word(raw, d, lo, hi, wbits, rmode, omode):
     if d > 0:
         return fit_word(round_shift(raw, d, rmode), lo, hi, wbits, omode)
     return shift_left_fit(raw, -d, lo, hi, wbits, omode)
+
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+_MIX2 = np.uint64(0x94D049BB133111EB)
+
+
+@njit(cache=True)
+def dither_offset(seed, step, index, d):
+    """The dither added before a cast that drops ``d`` bits: uniform in [-2^(d-1), 2^(d-1)) raw
+    LSBs of its input, a pure function of (``seed``, ``step``, ``index``): z = step * 0x9E3779B97F4A7C15
+    + (seed << 32) + index (mod 2^64), then the splitmix64 finaliser (Steele, Lea and Flood, "Fast
+    splittable pseudorandom number generators", OOPSLA 2014), its top d bits, centred. 0 when the
+    cast drops no bits. A counter-based stream: every level draws the same offset for a cell's cast
+    whatever order it updates the cells in (``index`` = 2 (layer n + cell) + 0 or 1 for the velocity
+    or the w -> u cast)."""
+    if d <= 0:
+        return np.int64(0)
+    z = np.uint64(step) * _GOLDEN + (np.uint64(seed) << np.uint64(32)) + np.uint64(index)
+    z = (z ^ (z >> np.uint64(30))) * _MIX1
+    z = (z ^ (z >> np.uint64(27))) * _MIX2
+    z = z ^ (z >> np.uint64(31))
+    return np.int64(z >> np.uint64(64 - d)) - (np.int64(1) << np.int64(d - 1))
 
 
 @njit(cache=True)

@@ -58,6 +58,8 @@ module cnn_chip (
     parameter integer CF = 16;
     parameter integer TK = 0;           // extra fractional bits of the tap and input words (block scaling)
     parameter integer EF = 0;           // error-feedback rounding (noise_shaping: error_feedback)
+    parameter integer DITHER = 0;       // seeded dithered rounding (noise_shaping: dither)
+    parameter integer SEED = 0;         // its seed
     parameter integer AB = 48;
     parameter integer KIND = 0;         // 0 symplectic_euler, 1 forward_euler, 2 chua_yang, 3 fsr
     parameter integer RMODE = 6;
@@ -124,6 +126,7 @@ module cnn_chip (
     // ------------------------------------------------------------------ controller and host bus
     wire init_done, bus_last, comp_done, enter_host, in_host, in_halo, enter_comp, in_comp, bank;
     wire [31:0] halo_base;
+    wire [31:0] step_no;
     wire [P-1:0] pe_init, pe_done;
     assign init_done = &pe_init;
     assign comp_done = &pe_done;
@@ -132,7 +135,7 @@ module cnn_chip (
         .clk(clk), .rst(rst), .init_done(init_done), .step_req(step_req), .nwords(nwords),
         .bus_last(bus_last), .comp_done(comp_done), .ready(ready), .busy(busy),
         .enter_host(enter_host), .in_host(in_host), .in_halo(in_halo), .halo_base(halo_base),
-        .enter_comp(enter_comp), .in_comp(in_comp), .bank(bank), .cycles(step_cycles));
+        .enter_comp(enter_comp), .in_comp(in_comp), .bank(bank), .cycles(step_cycles), .step_no(step_no));
 
     wire [LANES-1:0] bus_wr;
     wire [LANES*HWW-1:0] bus_words;
@@ -210,12 +213,13 @@ module cnn_chip (
             assign pe_sel[k] = (dbc < C1 - C0);
             wire unused = &{1'b0, ldc, dbc, 1'b0};
             cnn_pe #(.ROWS(ROWS), .COLS(COLS), .L(L), .K(K), .G(G), .D(D), .C0(C0), .C1(C1), .PES(P),
-                     .SB(SB), .SF(SF), .VB(VB), .VF(VF), .CB(CB), .CF(CF), .TK(TK), .EF(EF), .AB(AB), .KIND(KIND),
+                     .SB(SB), .SF(SF), .VB(VB), .VF(VF), .CB(CB), .CF(CF), .TK(TK), .EF(EF), .DITHER(DITHER), .SEED(SEED), .AB(AB),
+                     .KIND(KIND),
                      .RMODE(RMODE), .OMODE(OMODE), .AMODE(AMODE), .BND_R(BND_R), .BND_C(BND_C),
                      .SV(SV), .HAS_FIXED(HAS_FIXED), .HAS_NBR(HAS_NBR), .HAS_BIAS(HAS_BIAS),
                      .HAS_INPUT(HAS_INPUT), .TMAX(TMAX), .HW(HW), .OW(OW), .TAPS_FILE(TAPS_FILE),
                      .NTAPS_FILE(NTAPS_FILE)) u_pe (
-                .clk(clk), .rst(rst), .init_done(pe_init[k]), .bank(bank), .enter_comp(enter_comp),
+                .clk(clk), .rst(rst), .init_done(pe_init[k]), .bank(bank), .step_no(step_no), .enter_comp(enter_comp),
                 .in_comp(in_comp), .comp_done(pe_done[k]), .in_halo(in_halo), .halo_base(halo_base),
                 .tx_data(tx[k*HW*SB +: HW*SB]), .rx_left(tx[KL*HW*SB +: HW*SB]),
                 .rx_right(tx[KR*HW*SB +: HW*SB]),

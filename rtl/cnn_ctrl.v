@@ -24,7 +24,8 @@ module cnn_ctrl (
     enter_comp,
     in_comp,
     bank,
-    cycles
+    cycles,
+    step_no
 );
     parameter integer ROWS = 4;
     parameter integer L = 2;
@@ -53,6 +54,7 @@ module cnn_ctrl (
     output wire in_comp;
     output reg bank;
     output reg [31:0] cycles;
+    output reg [31:0] step_no;          // steps finished since reset (the dither's step index)
 
     reg [2:0] state;
     reg [2:0] nxt;
@@ -96,6 +98,7 @@ module cnn_ctrl (
             ccnt <= 32'd0;
             bank <= 1'b0;
             cycles <= 32'd0;
+            step_no <= 32'd0;
         end else begin
             state <= nxt;
             hcnt <= (state == S_HALO) ? hcnt + 32'd1 : 32'd0;
@@ -106,6 +109,7 @@ module cnn_ctrl (
                 cycles <= ccnt + 32'd1;
                 ccnt <= 32'd0;
                 bank <= ~bank;
+                step_no <= step_no + 32'd1;
             end
         end
     end

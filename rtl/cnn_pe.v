@@ -21,6 +21,7 @@ module cnn_pe (
     rst,
     init_done,
     bank,
+    step_no,
     enter_comp,
     in_comp,
     comp_done,
@@ -75,6 +76,8 @@ module cnn_pe (
     parameter integer CF = 16;
     parameter integer TK = 0;   // extra fractional bits of the tap and input words (block scaling)
     parameter integer EF = 0;   // error-feedback rounding (noise_shaping: error_feedback)
+    parameter integer DITHER = 0;   // seeded dithered rounding (noise_shaping: dither)
+    parameter integer SEED = 0;
     parameter integer AB = 48;
     parameter integer KIND = 0;
     parameter integer RMODE = 6;
@@ -130,6 +133,7 @@ module cnn_pe (
     input wire rst;
     output wire init_done;
     input wire bank;
+    input wire [31:0] step_no;                  // the step being computed (the dither's step index)
     input wire enter_comp;
     input wire in_comp;
     output wire comp_done;
@@ -501,9 +505,11 @@ module cnn_pe (
     wire signed [VB-1:0] w_new;
     wire signed [63:0] ew_new, eu_new;
     wire [1:0] ev_new;
+    // the dither's index of this update: 2 (layer N + cell) (the velocity cast; + 1 the w -> u cast)
+    wire [63:0] r_dix = (DITHER != 0) ? {31'd0, r_p * N + cellno(r_r, r_cl), 1'b0} : 64'd0;
     cnn_update #(.KIND(KIND), .SB(SB), .SF(SF), .VB(VB), .VF(VF), .AB(AB), .AF(AF),
-                 .RMODE(RMODE), .OMODE(OMODE), .AMODE(AMODE), .EF(EF))
-        u_update (.acc(ra_acc), .u_old(u_old), .w_old(w_old),
+                 .RMODE(RMODE), .OMODE(OMODE), .AMODE(AMODE), .EF(EF), .DITHER(DITHER), .SEED(SEED))
+        u_update (.acc(ra_acc), .u_old(u_old), .w_old(w_old), .step({32'd0, step_no}), .dix(r_dix),
                   .ew_old({{(64-EWB){ew_old[EWB-1]}}, ew_old}), .eu_old({{(64-EUB){eu_old[EUB-1]}}, eu_old}),
                   .u_new(u_new), .w_new(w_new), .ew_new(ew_new), .eu_new(eu_new), .ev(ev_new));
 
@@ -604,7 +610,7 @@ module cnn_pe (
     end
 
     // bits of the 32-bit index arithmetic above that the narrower fields do not need
-    wire unused = &{1'b0, fix_cell32, ini_ent, ini_p32, tm_cell32, cur_cell, a_p, a_cell, r_ea, wb_ea, ew_new, eu_new,
+    wire unused = &{1'b0, fix_cell32, ini_ent, ini_p32, tm_cell32, cur_cell, a_p, a_cell, r_ea, wb_ea, ew_new, eu_new, r_dix,
                     1'b0};
 endmodule
 

@@ -10,6 +10,9 @@
 // the previous velocity cast before the fit, s gets the remainder eu of the previous w -> u cast,
 // and each cast's new remainder (0 after a saturated or wrapped cast, or when it drops no bits)
 // goes out as ew_new / eu_new (fixedpoint.kernels.ef_remainder).
+// DITHER = 1 (noise_shaping: dither, second order): a pseudo-random offset, uniform over one LSB
+// of the cast's output, is added before each cast: fx_dither(step, dix (+ 1), bits dropped), the
+// counter-based generator of fixedpoint.kernels.dither_offset (splitmix64 finaliser).
 `default_nettype none
 
 module cnn_update #(
@@ -23,8 +26,12 @@ module cnn_update #(
     parameter integer RMODE = 6,
     parameter integer OMODE = 0,
     parameter integer AMODE = 0,
-    parameter integer EF    = 0    // error-feedback rounding
+    parameter integer EF    = 0,   // error-feedback rounding
+    parameter integer DITHER = 0,  // seeded dithered rounding
+    parameter integer SEED  = 0    // the dither's seed (0 .. 2^31 - 1)
 ) (
+    input  wire [63:0]          step,   // the step being computed
+    input  wire [63:0]          dix,    // 2 (layer N + cell)
     input  wire signed [63:0]   acc,
     input  wire signed [SB-1:0] u_old,
     input  wire signed [VB-1:0] w_old,
@@ -42,11 +49,35 @@ module cnn_update #(
     localparam integer D_ACC = AF - ((SECOND != 0) ? VF : SF);   // bits dropped by the accumulator cast
     localparam integer D_W = VF - SF;                     // bits dropped from w to u
 
+    function [63:0] zext32;                     // a 32-bit integer, zero-extended
+        input integer v;
+        begin
+            zext32 = 64'd0;
+            zext32[31:0] = v;
+        end
+    endfunction
+    localparam [63:0] SEED64 = zext32(SEED);
+
+    function signed [63:0] fx_dither;           // uniform in [-2^(d-1), 2^(d-1)); 0 for d <= 0
+        input [63:0] k;
+        input [63:0] index;
+        input integer d;
+        reg [63:0] z;
+        begin
+            z = k * 64'h9E3779B97F4A7C15 + (SEED64 << 32) + index;
+            z = (z ^ (z >> 30)) * 64'hBF58476D1CE4E5B9;
+            z = (z ^ (z >> 27)) * 64'h94D049BB133111EB;
+            z = z ^ (z >> 31);
+            fx_dither = (d > 0) ? $signed(z >> (64 - d)) - (64'sd1 <<< (d - 1)) : 64'sd0;
+        end
+    endfunction
+
     reg [65:0] a_r, c_r, d_r, u_r;
     reg signed [63:0] step_w, sum, one, x;
 
     always @* begin
-        a_r = fx_fit((EF != 0 && SECOND != 0) ? acc + ew_old : acc, AB, AMODE);
+        a_r = fx_fit(((EF != 0 && SECOND != 0) ? acc + ew_old : acc)
+                     + ((DITHER != 0 && SECOND != 0) ? fx_dither(step, dix, D_ACC) : 64'sd0), AB, AMODE);
         ew_new = 64'sd0;
         eu_new = 64'sd0;
         c_r = 66'd0;
@@ -67,6 +98,8 @@ module cnn_update #(
                     ew_new = a_r[63:0] - (c_r[63:0] <<< D_ACC);
                 step_w = step_w + eu_old;
             end
+            if (DITHER != 0)
+                step_w = step_w + fx_dither(step, dix + 64'd1, D_W);
             d_r = fx_cast(step_w, D_W, SB, RMODE, OMODE);
             if (EF != 0 && D_W > 0 && d_r[65:64] == 2'd0)
                 eu_new = step_w - (d_r[63:0] <<< D_W);
@@ -84,7 +117,7 @@ module cnn_update #(
             ev = {1'b0, a_r[65:64] != 2'd0} + {1'b0, c_r[65:64] != 2'd0};
         end
     end
-    wire unused = &{1'b0, u_r[63:SB], 1'b0};
+    wire unused = &{1'b0, u_r[63:SB], step, dix, 1'b0};
 endmodule
 
 `default_nettype wire

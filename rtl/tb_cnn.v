@@ -62,7 +62,7 @@ module tb_cnn;
 
     cnn_chip #(.ROWS(ROWS), .COLS(COLS), .L(L), .P(P), .K(K), .W(W), .SV(SV), .D(D), .B(B), .HW(HW),
                .BUS_LAT(BUS_LAT), .BUS_NUM(BUS_NUM), .BUS_DEN(BUS_DEN), .SB(SB), .SF(SF), .VB(VB),
-               .VF(VF), .CB(CB), .CF(CF), .TK(TK), .EF(EF), .AB(AB), .KIND(KIND), .RMODE(RMODE), .OMODE(OMODE),
+               .VF(VF), .CB(CB), .CF(CF), .TK(TK), .EF(EF), .DITHER(DITHER), .SEED(SEED), .AB(AB), .KIND(KIND), .RMODE(RMODE), .OMODE(OMODE),
                .AMODE(AMODE), .BND_R(BND_R), .BND_C(BND_C), .TMAX(TMAX), .WPC(WPC),
                .SELF_LS(SELF_LS), .BIAS_LS(BIAS_LS), .NBW(NBW), .OW(OW), .HAS_COEF(HAS_COEF),
                .HAS_SELF(HAS_SELF), .HAS_INPUT(HAS_INPUT), .HAS_BIAS(HAS_BIAS),

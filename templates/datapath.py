@@ -67,7 +67,10 @@ class Datapath:
     accumulator words; ``one``: 1.0 in raw state words; ``ef``: error-feedback rounding
     (``noise_shaping: error_feedback``, second-order cells): the remainder of the velocity cast
     (accumulator LSBs) and of the w -> u cast (velocity LSBs) are kept per cell and added before
-    the same cast in the next step (docs/fixed_point_model.md, "Error-feedback rounding").
+    the same cast in the next step (docs/fixed_point_model.md, "Error-feedback rounding");
+    ``dither`` / ``seed``: seeded dithered rounding (``noise_shaping: dither``, second-order
+    cells): a pseudo-random offset uniform over one output LSB, a function of (seed, step, cell,
+    layer, cast) only (``fixedpoint.kernels.dither_offset``), is added before each of the two casts.
     """
 
     kind: int
@@ -89,6 +92,13 @@ class Datapath:
     a_bits: int
     one: int
     ef: bool = False
+    dither: bool = False
+    seed: int = 0
+
+    @property
+    def shaped(self) -> bool:
+        """Whether the casts are noise-shaped (error feedback or dither)."""
+        return self.ef or self.dither
 
     @property
     def second_order(self) -> bool:
@@ -125,4 +135,5 @@ def datapath(kind: str, integrator: str, formats, tap_shift: int = 0) -> Datapat
         s_lo=f.state.min_raw, s_hi=f.state.max_raw, s_bits=f.state.word_bits,
         v_lo=f.vel.min_raw, v_hi=f.vel.max_raw, v_bits=f.vel.word_bits,
         a_lo=acc.min_raw, a_hi=acc.max_raw, a_bits=acc.word_bits, one=1 << f.state.frac_bits,
-        ef=kind == "second_order" and f.noise_shaping == "error_feedback")
+        ef=kind == "second_order" and f.noise_shaping == "error_feedback",
+        dither=kind == "second_order" and f.noise_shaping == "dither", seed=int(f.dither_seed))

@@ -270,7 +270,8 @@ def c_header(program: Program, mems: list[Memory], pruning: dict) -> str:
         ("CNN_BIAS_FRAC", bias_format(fm).frac_bits),
         ("CNN_ROUNDING", fm.rounding), ("CNN_OVERFLOW", fm.overflow), ("CNN_COEF_ROUNDING", fm.coef_rounding),
         ("CNN_ACC_OVERFLOW", fm.acc_overflow), ("CNN_NOISE_SHAPING", fm.noise_shaping),
-        ("CNN_ERROR_FEEDBACK", int(pr.datapath.ef)),
+        ("CNN_ERROR_FEEDBACK", int(pr.datapath.ef)), ("CNN_DITHER", int(pr.datapath.dither)),
+        ("CNN_DITHER_SEED", fm.dither_seed),
     ]
     bnd = pruning["grid_boundary"]
     if bnd is not None:

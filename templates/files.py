@@ -381,7 +381,7 @@ def formats_from_dict(data: dict, where: str) -> ChipFormats:
     names = [f.name for f in fields(ChipFormats)]
     if not isinstance(data, dict):
         raise ValueError(f"{where}: chip formats must be a mapping, got {type(data).__name__}")
-    data = {"tap_scaling": "none", "noise_shaping": "none", **data}     # files before these options
+    data = {"tap_scaling": "none", "noise_shaping": "none", "dither_seed": 0, **data}   # files before these options
     missing = [k for k in names if k not in data]
     unknown = sorted(set(data) - set(names))
     if missing or unknown:

@@ -43,7 +43,7 @@ __all__ = ["BOUNDARY_RULES", "ChipFormats", "NOISE_SHAPINGS", "TAP_SCALINGS",
 
 SECOND_ORDER_INTEGRATORS = ("symplectic_euler", "forward_euler")
 TAP_SCALINGS = ("none", "auto")
-NOISE_SHAPINGS = ("none", "error_feedback")
+NOISE_SHAPINGS = ("none", "error_feedback", "dither")
 FIRST_ORDER_INTEGRATORS = ("chua_yang", "fsr")
 
 
@@ -61,12 +61,16 @@ class ChipFormats:
     coef_rounding: str = "half_even"  # coefficient quantization
     acc_overflow: str = "saturate"    # accumulator fit
     tap_scaling: str = "none"         # "auto": tap words get their own binary point per program (block scaling)
-    noise_shaping: str = "none"       # "error_feedback": each cast's remainder carried into the next step
+    noise_shaping: str = "none"       # "error_feedback": each cast's remainder carried into the next step;
+    #                                   "dither": a seeded pseudo-random offset of up to half an LSB before each cast
+    dither_seed: int = 0              # the dither's seed (0 .. 2^31 - 1)
 
     def __post_init__(self) -> None:
         if self.noise_shaping not in NOISE_SHAPINGS:
             raise ValueError(f"chip {self.name}: noise_shaping must be one of {', '.join(NOISE_SHAPINGS)}, "
                              f"got {self.noise_shaping!r}")
+        if not (isinstance(self.dither_seed, int) and 0 <= self.dither_seed < 2 ** 31):
+            raise ValueError(f"chip {self.name}: dither_seed must be an integer in 0 .. 2^31 - 1, got {self.dither_seed!r}")
         if self.tap_scaling not in TAP_SCALINGS:
             raise ValueError(f"chip {self.name}: tap_scaling must be one of {', '.join(TAP_SCALINGS)}, "
                              f"got {self.tap_scaling!r}")

@@ -165,7 +165,8 @@ def _family_grid(factor: float = 0.9, noise_shaping: str = "none") -> Case:
     0.9 of the stable step, where plain taps would saturate and block scaling gives them fewer
     fractional bits (tap_shift < 0); from rest, P = 2, K = 3."""
     falcon = load_chip("falcon-fpga")
-    fm = dataclasses.replace(falcon.formats, tap_scaling="auto", noise_shaping=noise_shaping)
+    fm = dataclasses.replace(falcon.formats, tap_scaling="auto", noise_shaping=noise_shaping,
+                             dither_seed=2027 if noise_shaping == "dither" else 0)
     mat = dataclasses.replace(MAT, E=5.0e3, nu=0.45)
     net = plane(6, 6, (0.1, 0.1), jitter=0.24, seed=3)
     t = assemble(net, mat, "elastic", fixed=np.arange(0, 36, 6))
@@ -180,26 +181,28 @@ def _family_grid(factor: float = 0.9, noise_shaping: str = "none") -> Case:
     return Case("family-grid", program_problem(prog, _chip(prog, ma, "family-grid"), loads, "family-grid"), 30, loads)
 
 
-def _error_feedback(integ: str, modes: tuple[str, str, str], seed: int) -> Case:
-    """A 4 x 5 x 3 random net with error-feedback rounding (noise_shaping: error_feedback) in a
-    random arithmetic with the given integrator and (rounding, overflow, accumulator overflow)
-    modes, from random words; P = 2, K = 3 (small enough for the interpreter and the RTL)."""
+def _shaped(shaping: str, integ: str, modes: tuple[str, str, str], seed: int) -> Case:
+    """A 4 x 5 x 3 random net with noise-shaped rounding (``shaping``: error_feedback, or dither
+    with a random seed) in a random arithmetic with the given integrator and (rounding, overflow,
+    accumulator overflow) modes, from random words; P = 2, K = 3 (small enough for the
+    interpreter and the RTL)."""
     rng = np.random.default_rng(seed)
-    fm = dataclasses.replace(random_formats(rng, modes), noise_shaping="error_feedback", tap_scaling="none")
+    fm = dataclasses.replace(random_formats(rng, modes), noise_shaping=shaping, tap_scaling="none",
+                             dither_seed=int(rng.integers(2 ** 31)) if shaping == "dither" else 0)
     prog = random_net_program(rng, 4, 5, fm, integ)
-    assert prog.datapath.ef and prog.datapath.dv > 0          # both remainders in play
+    assert (prog.datapath.ef or prog.datapath.dither) and prog.datapath.dv > 0    # both casts in play
     ma = dataclasses.replace(load_chip("falcon-fpga").microarch, pes=2, multipliers_per_pe=3)
     loads = _random_loads(rng, prog)
     x0, w0 = random_state(rng, prog)
-    name = f"error-feedback-{integ}-{modes[0]}"
+    name = f"{shaping}-{integ}"
     return Case(name, program_problem(prog, _chip(prog, ma, name), loads, name), 30, loads, x0, w0)
 
 
-def _family_grid_ef() -> Case:
-    """The family-grid net on falcon-fpga with block-scaled taps and error feedback at 1/20 of the
-    stable step (where the deadband rules without it), from rest."""
-    c = _family_grid(0.05, "error_feedback")
-    return dataclasses.replace(c, id="family-grid-ef")
+def _family_grid_shaped(shaping: str) -> Case:
+    """The family-grid net on falcon-fpga with block-scaled taps and noise shaping (error feedback
+    or dither) at 1/20 of the stable step (where the deadband rules without it), from rest."""
+    c = _family_grid(0.05, shaping)
+    return dataclasses.replace(c, id=f"family-grid-{shaping}")
 
 
 def _general_mesh() -> Case:
@@ -233,10 +236,11 @@ CASES = {
     "small-2nd": _small,
     "block-scaled-2nd": _block_scaled,
     "family-grid": _family_grid,
-    "family-grid-ef": _family_grid_ef,
-    "error-feedback-symplectic": functools.partial(_error_feedback, "symplectic_euler", ("floor", "wrap", "wrap"), 210),
-    "error-feedback-forward": functools.partial(_error_feedback, "forward_euler", ("half_away", "saturate_sym",
-                                                                                   "saturate"), 210),
+    **{f"family-grid-{s}": functools.partial(_family_grid_shaped, s) for s in ("error_feedback", "dither")},
+    **{f"{s}-{integ}": functools.partial(_shaped, s, integ, modes, 210)
+       for s in ("error_feedback", "dither")
+       for integ, modes in (("symplectic_euler", ("floor", "wrap", "wrap")),
+                            ("forward_euler", ("half_away", "saturate_sym", "saturate")))},
     "general-mesh": _general_mesh,
     **{f"scene-{n}": functools.partial(_scene, n) for n in scene_names()},
 }
@@ -374,8 +378,9 @@ def test_the_random_cases_cover_what_the_suite_claims():
             ("block_scaled", False)} <= seen, seen
 
 
-RTL_CASES = ["small-2nd", "block-scaled-2nd", "family-grid", "family-grid-ef", "error-feedback-symplectic",
-             "error-feedback-forward", "random-1st-4003-fixed"]
+RTL_CASES = ["small-2nd", "block-scaled-2nd", "family-grid", "family-grid-error_feedback", "family-grid-dither",
+             "error_feedback-symplectic_euler", "error_feedback-forward_euler", "dither-symplectic_euler",
+             "dither-forward_euler", "random-1st-4003-fixed"]
 
 
 @pytest.mark.rtl

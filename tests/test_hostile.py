@@ -96,8 +96,13 @@ def test_a_foreign_out_folder_is_refused_not_emptied(tmp_path, capsys):
 
 
 def test_a_steady_state_not_reached_is_said_and_exits_3(capsys, tmp_path):
-    """plane-patch on falcon-fpga: the fixed-point velocity words never settle below tol."""
-    assert main(["run", "plane-patch", "--out", str(tmp_path / "o")]) == 3
+    """plane-patch on falcon-fpga with 0.1 s to settle: not at equilibrium by then (the shipped
+    scene, with 5 s, now reaches it: its words flicker by a few LSBs within 1e-2 of it)."""
+    scene = tmp_path / "short.yaml"
+    text = (ROOT / "cnn_array" / "scenes" / "plane-patch.yaml").read_text()
+    assert "max_duration: 5.0" in text
+    scene.write_text(text.replace("max_duration: 5.0", "max_duration: 0.1"))
+    assert main(["run", str(scene), "--out", str(tmp_path / "o")]) == 3
     err = capsys.readouterr().err
     assert "steady state not reached" in err and "tol" in err and "max_duration" in err
     s = json.loads((tmp_path / "o" / "summary.json").read_text())

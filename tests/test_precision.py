@@ -183,7 +183,7 @@ def test_the_family_has_no_silent_failures(tmp_path):
     assert main(["study", "precision", "--family", str(FAMILY), "--out", str(out), "--workers", "2"]) == 0
     doc = json.loads((out / "results.json").read_text())
     pr = doc["precision"]
-    assert doc["complete"] and pr["cases"] == 30 == len(doc["points"])
+    assert doc["complete"] and pr["cases"] == 36 == len(doc["points"])
     assert pr["silent_failures"] == 0
     assert pr["within_tol"] + pr["refused_or_warned"] >= pr["cases"]
     assert pr["bound_checked"] >= 1 and pr["bound_holds"] == pr["bound_checked"]
@@ -193,13 +193,14 @@ def test_the_family_has_no_silent_failures(tmp_path):
     # falcon-fpga with block-scaled taps meets tol at half and 0.9 of the stable step, and with
     # error feedback too at 1/20 of it
     for r in rows:
-        if (r["chip"] == "falcon-fpga+auto" and r["dt_factor"] >= 0.5) or r["chip"] == "falcon-fpga+auto+ef":
+        if (r["chip"] == "falcon-fpga+auto" and r["dt_factor"] >= 0.5) or r["chip"] in ("falcon-fpga+auto+ef",
+                                                                                          "falcon-fpga+auto+dither"):
             assert r["within_tol"] and not r["refused"], r
     assert all(r["refused"] for r in rows if r["chip"] == "castle-asic")
     for net in study.load_family(FAMILY)["nets"]:
         assert load_mesh(out / "nets" / f"{net['name']}.obj").V.shape[0] > 20
     md = (out / "report.md").read_text()
-    assert "**0 silent failures**" in md and md.count("\n| delaunay") == 30
+    assert "**0 silent failures**" in md and md.count("\n| delaunay") == 36
     assert (out / "precision.png").stat().st_size > 10_000
 
 

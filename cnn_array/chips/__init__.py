@@ -56,7 +56,7 @@ def load_chip(name_or_path: str | Path) -> Chip:
     if kind == "digital":
         ar = doc.sub("arithmetic")
         ar.check_keys({"state", "coef", "velocity", "acc_bits", "rounding", "overflow", "coef_rounding",
-                       "acc_overflow", "tap_scaling", "noise_shaping"})
+                       "acc_overflow", "tap_scaling", "noise_shaping", "dither_seed"})
         try:
             formats = ChipFormats(
                 name=doc.text("name"), state=_format(ar, "state"), coef=_format(ar, "coef"),
@@ -67,7 +67,8 @@ def load_chip(name_or_path: str | Path) -> Chip:
                 coef_rounding=ar.text("coef_rounding", "half_even", choices=ROUNDING),
                 acc_overflow=ar.text("acc_overflow", "saturate", choices=OVERFLOW),
                 tap_scaling=ar.text("tap_scaling", "none", choices=TAP_SCALINGS),
-                noise_shaping=ar.text("noise_shaping", "none", choices=NOISE_SHAPINGS))
+                noise_shaping=ar.text("noise_shaping", "none", choices=NOISE_SHAPINGS),
+                dither_seed=int(ar.number("dither_seed", 0, integer=True, lo=0, hi=2 ** 31 - 1)))
         except ValueError as exc:
             msg = str(exc)
             raise ValueError(msg if msg.startswith(doc.where) else f"{doc.where}: arithmetic: {msg}") from None

@@ -23,7 +23,7 @@ from functools import cache
 import numpy as np
 from numba import njit
 
-from fixedpoint.kernels import cast_word, ef_remainder, fit_word
+from fixedpoint.kernels import cast_word, dither_offset, ef_remainder, fit_word
 from fixedpoint.modes import EV_NONE
 from cnn_array.cycle.schedule import TAP_INPUT, TAP_SELF
 from cnn_array.models.fixed import record_trace
@@ -48,13 +48,13 @@ def walker(dp: Datapath, K: int, W: int, streamed: bool):
     """
     kind, rmode, omode, acc_omode = dp.modes
     sh_u, sh_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = dp.consts
-    ef = dp.ef
+    ef, dither, seed = dp.ef, dp.dither, dp.seed
 
     @njit(cache=True)
-    def walk(steps, sched, coefs, state, loads, timing, recs, trace, ev_cell):
+    def walk(steps, k0, sched, coefs, state, loads, timing, recs, trace, ev_cell):
         """Advance ``steps`` steps in place on state = (x, w, force, last_words, e), e (2, L, n) the
         error-feedback remainders (used with ``Datapath.ef``, read and written by the update stage
-        like x and w); fill the records
+        like x and w); ``k0`` the steps done before this call (the dither's step index); fill the records
         recs = (rec (steps, FIELDS), states x, w after each step or empty); sched = (n_taps,
         tap_kind, tap_q, tap_s, nbr, fixed, pe_ptr, pe_cell); coefs = (coef_words, input_coef,
         bias); timing = (halo, fill, barrier, bus latency, bus words per cycle)."""
@@ -149,6 +149,8 @@ def walker(dp: Datapath, K: int, W: int, streamed: bool):
                             continue                 # unpruned sweep: computed, not written back
                         if ef:
                             acc += e_reg[0, p, i]
+                        if dither:
+                            acc += dither_offset(seed, k0 + k, 2 * (p * n + i), d)
                         acc, ev1 = fit_word(acc, a_lo, a_hi, a_bits, acc_omode)
                         ev3 = EV_NONE
                         if second:
@@ -158,6 +160,8 @@ def walker(dp: Datapath, K: int, W: int, streamed: bool):
                             if ef:
                                 e_reg[0, p, i] = ef_remainder(acc, new, d, ev2)
                                 step_w += e_reg[1, p, i]
+                            if dither:
+                                step_w += dither_offset(seed, k0 + k, 2 * (p * n + i) + 1, dv)
                             du, ev4 = cast_word(step_w, dv, s_lo, s_hi, s_bits, rmode, omode)
                             if ef:
                                 e_reg[1, p, i] = ef_remainder(step_w, du, dv, ev4)

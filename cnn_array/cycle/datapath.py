@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from fixedpoint.kernels import cast_word, ef_remainder, fit_word
+from fixedpoint.kernels import cast_word, dither_offset, ef_remainder, fit_word
 from fixedpoint.modes import EV_NONE
 from cnn_array.cycle.hdl import Module, wrap64
 from cnn_array.cycle.schedule import TAP_INPUT, TAP_SELF, Schedule
@@ -278,9 +278,12 @@ class PE(Module):
         s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits = self.fmt
         xold, wold = self.acc.q("xold"), self.acc.q("wold")
         acc = self.acc_value.q
+        where = (self.acc.q("layer"), self.acc.q("cell"))
+        index = where[0] * s.prog.n_cells + where[1]
         if self.ef is not None:
-            where = (self.acc.q("layer"), self.acc.q("cell"))
             acc += self.ef.read((0, *where))
+        if s.dp.dither and s.second_order:
+            acc += int(dither_offset(s.dp.seed, self.chip.step_index(), 2 * index, s.dp.d))
         acc, ev1 = fit_word(acc, a_lo, a_hi, a_bits, aomode)
         ev3 = EV_NONE
         if s.second_order:
@@ -289,6 +292,8 @@ class PE(Module):
             if self.ef is not None:
                 self.rnd_ew.d = int(ef_remainder(acc, new, s.dp.d, ev2))
                 step_w = step_w + self.ef.read((1, *where))
+            if s.dp.dither:
+                step_w = step_w + int(dither_offset(s.dp.seed, self.chip.step_index(), 2 * index + 1, s.dp.dv))
             du, ev4 = cast_word(step_w, s.dp.dv, s_lo, s_hi, s_bits, rmode, omode)
             if self.ef is not None:
                 self.rnd_eu.d = int(ef_remainder(step_w, du, s.dp.dv, ev4))

@@ -99,7 +99,7 @@ class CycleModel:
         rx = np.zeros((steps if record_states else 0, L, n), np.int64)
         rw = np.zeros_like(rx)
         walker(s.dp, int(ma.multipliers_per_pe), int(ma.template_words_per_cycle), bool(s.streamed))(
-            steps, self._sched, (s.coef_words, p.input_coef, p.bias),
+            steps, int(state.steps), self._sched, (s.coef_words, p.input_coef, p.bias),
             (state.x, state.w, state.force, state.last_words, state.e),
             (lc, lw), (s.halo_cycles, s.fill_cycles, ma.barrier_cycles, ma.bus_latency_cycles,
                        float(ma.bus_words_per_cycle)),

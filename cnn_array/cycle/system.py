@@ -177,8 +177,9 @@ class Chip(Module):
     """The whole chip: controller, host bus, halo network, input memory and P processing elements."""
 
     def __init__(self, s: Schedule, x: np.ndarray, w: np.ndarray, force: np.ndarray, writes: list, steps: int,
-                 e: np.ndarray | None = None):
+                 e: np.ndarray | None = None, k0: int = 0):
         super().__init__("chip")
+        self.k0 = k0                  # steps done before this run (the dither's step index)
         self.inmem = self.add(InputMemory(s))
         self.inmem.force.data[:] = force
         self.ctl = self.add(Controller(s, self, steps))
@@ -191,6 +192,10 @@ class Chip(Module):
             if e is not None:
                 pe.load_ef(e)
         self.ctl.reset()
+
+    def step_index(self) -> int:
+        """The step being computed, counted from the state's start (the dither's step index)."""
+        return self.k0 + int(self.ctl.step.q)
 
 
 def host_writes(load_cells: np.ndarray, load_words: np.ndarray, last: np.ndarray) -> list:
@@ -214,7 +219,7 @@ def interpret(s: Schedule, state, steps: int, load_cells: np.ndarray, load_words
     """Clock the chip through ``steps`` steps in place on ``state``; returns a ``CycleTrace``."""
     L, n = s.n_layers, s.n_cells
     writes = host_writes(load_cells, load_words, state.last_words)
-    chip = Chip(s, state.x, state.w, state.force, writes, steps, state.e)
+    chip = Chip(s, state.x, state.w, state.force, writes, steps, state.e, state.steps)
     rec = np.zeros((steps, len(FIELDS)), np.int64)
     xs = np.zeros((steps if record_states else 0, L, n), np.int64)
     ws = np.zeros_like(xs)

@@ -20,7 +20,7 @@ from functools import cache
 import numpy as np
 from numba import njit
 
-from fixedpoint.kernels import cast_word, ef_remainder, fit_word
+from fixedpoint.kernels import cast_word, dither_offset, ef_remainder, fit_word
 from fixedpoint.modes import EV_NONE
 from templates.datapath import KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC
 from templates.program import Program
@@ -69,21 +69,23 @@ def record_trace(k, x, w, trace):
 
 
 @cache
-def _kernel(modes: tuple[int, int, int, int], ef: bool = False):
+def _kernel(modes: tuple[int, int, int, int], ef: bool = False, dither: bool = False):
     """Compile the step loop for one cell kind and one set of modes (``Datapath.modes``, frozen in)
-    and error feedback on or off (``Datapath.ef``); the word formats (``Datapath.consts``) are
-    run-time values, so a study sweeping widths compiles once per cell kind and mode set."""
+    and noise shaping (``Datapath.ef``, ``Datapath.dither``); the word formats
+    (``Datapath.consts``) are run-time values, so a study sweeping widths compiles once per cell
+    kind and mode set."""
     kind, rmode, omode, acc_omode = modes
 
     @njit(cache=True)
-    def run(steps, taps, dp, state, loads, trace, events):
+    def run(steps, taps, dp, state, loads, trace, events, noise):
         """Advance ``steps`` steps in place on state = (x, w, e), e (2, L, n) the error-feedback
         remainders (velocity cast, w -> u cast; untouched without ``ef``); taps = (indptr, src,
         coef, self_coef, input_coef, bias, fixed); loads = (cells, words (steps, n_loads, L));
-        events = (per step, per cell) counters."""
+        events = (per step, per cell) counters; noise = (steps done before this call, dither seed)."""
         indptr, src, coef, self_coef, input_coef, bias, fixed = taps
         sh_u, sh_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = dp
         x, w, e_reg = state
+        k0, seed = noise
         load_cells, load_words = loads
         ev_step, ev_cell = events
         L, n = x.shape
@@ -125,6 +127,8 @@ def _kernel(modes: tuple[int, int, int, int], ef: bool = False):
                         acc = (base << sh_u) + ((self_coef[p, i] * np.int64(w[p, i])) << sh_w)
                         if ef:
                             acc += e_reg[0, p, i]
+                        if dither:
+                            acc += dither_offset(seed, k0 + k, 2 * r, d)
                     acc, ev1 = fit_word(acc, a_lo, a_hi, a_bits, acc_omode)
                     ev3 = EV_NONE
                     if kind >= 2:
@@ -138,6 +142,8 @@ def _kernel(modes: tuple[int, int, int, int], ef: bool = False):
                         if ef:
                             e_reg[0, p, i] = ef_remainder(acc, new, d, ev2)
                             step_w += e_reg[1, p, i]
+                        if dither:
+                            step_w += dither_offset(seed, k0 + k, 2 * r + 1, dv)
                         du, ev4 = cast_word(step_w, dv, s_lo, s_hi, s_bits, rmode, omode)
                         if ef:
                             e_reg[1, p, i] = ef_remainder(step_w, du, dv, ev4)
@@ -210,7 +216,7 @@ class FixedModel:
         self.prog = prog
         self.taps = build_taps(prog.nbr, prog.coef, pruned=pruned)
         self.dp = prog.datapath
-        self._run = _kernel(self.dp.modes, self.dp.ef)
+        self._run = _kernel(self.dp.modes, self.dp.ef, self.dp.dither)
         self._taps = (self.taps.indptr, self.taps.src, self.taps.coef, prog.self_coef, prog.input_coef, prog.bias,
                       prog.fixed)
 
@@ -243,6 +249,6 @@ class FixedModel:
         ev_step = np.zeros(steps, np.int64)
         self._run(steps, self._taps, self.dp.consts, (state.x, state.w, state.e), (lc, lw),
                   (int(trace_every), tc, tu, tw),
-                  (ev_step, state.events_per_cell))
+                  (ev_step, state.events_per_cell), (int(state.steps), int(self.dp.seed)))
         state.book(steps, ev_step)
         return tu, tw

@@ -378,8 +378,8 @@ class StencilModel:
         bnd = grid_boundary(prog.nbr, prog.grid) if prog.grid is not None else None
         if bnd is None:
             raise ValueError("stencil model: the program is not a grid with per-axis boundary rules; use FixedModel")
-        if prog.datapath.ef:
-            raise ValueError("stencil model: error feedback (noise_shaping: error_feedback) runs on FixedModel only")
+        if prog.datapath.shaped:
+            raise ValueError(f"stencil model: noise_shaping {prog.formats.noise_shaping} runs on FixedModel only")
         self.prog = prog
         self.dp = prog.datapath
         R, C = self.rows, self.cols = prog.grid
@@ -549,8 +549,8 @@ class StencilModel:
     @staticmethod
     def applicable(prog: Program) -> bool:
         """Whether the program can run on the stencil path: a grid with per-axis boundary rules and
-        no error feedback (its remainders are carried by the CSR back end only)."""
-        return prog.grid is not None and grid_boundary(prog.nbr, prog.grid) is not None and not prog.datapath.ef
+        no noise shaping (error-feedback remainders and dither run on the CSR back end only)."""
+        return prog.grid is not None and grid_boundary(prog.nbr, prog.grid) is not None and not prog.datapath.shaped
 
     # the same state words and input quantization as the CSR model (they depend on the program only)
     def left_out(self) -> list[str]:

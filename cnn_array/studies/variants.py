@@ -67,7 +67,8 @@ def describe(f: ChipFormats) -> dict:
     """JSON-able description of a ChipFormats (formats as strings like s18.14)."""
     return {"state": str(f.state), "coef": str(f.coef), "velocity": str(f.vel), "acc_bits": f.acc_bits,
             "rounding": f.rounding, "coef_rounding": f.coef_rounding, "overflow": f.overflow,
-            "acc_overflow": f.acc_overflow, "tap_scaling": f.tap_scaling, "noise_shaping": f.noise_shaping}
+            "acc_overflow": f.acc_overflow, "tap_scaling": f.tap_scaling, "noise_shaping": f.noise_shaping,
+            "dither_seed": f.dither_seed}
 
 
 def from_description(name: str, d: dict) -> ChipFormats:
@@ -76,4 +77,4 @@ def from_description(name: str, d: dict) -> ChipFormats:
                        velocity=Format.parse(d["velocity"]), acc_bits=int(d["acc_bits"]),
                        rounding=d["rounding"], coef_rounding=d["coef_rounding"], overflow=d["overflow"],
                        acc_overflow=d["acc_overflow"], tap_scaling=d.get("tap_scaling", "none"),
-                       noise_shaping=d.get("noise_shaping", "none"))
+                       noise_shaping=d.get("noise_shaping", "none"), dither_seed=int(d.get("dither_seed", 0)))

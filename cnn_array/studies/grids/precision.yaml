@@ -19,6 +19,7 @@ chips:
   - falcon-fpga
   - {chip: falcon-fpga, tap_scaling: auto}
   - {chip: falcon-fpga, tap_scaling: auto, noise_shaping: error_feedback}
+  - {chip: falcon-fpga, tap_scaling: auto, noise_shaping: dither}
   - castle-asic
   - ideal-s28
 force: 0.02               # N
