@@ -181,7 +181,8 @@ def test_noise_shaping_takes_falcon_within_tol_far_below_the_stable_step(net, sh
     tens of LSBs, so such a run is "not reached" at max_duration, with its residual within tol."""
     fam = study.load_family(FAMILY)
     base = {"net": net, "nu": 0.45, "E": 5e3, "dt_factor": 0.05,
-            **{k: fam[k] for k in ("size", "material", "operator", "force", "tol", "max_duration", "settle")}}
+            **{k: fam[k] for k in ("size", "material", "operator", "force", "tol", "settle")},
+            "max_duration": 8.0}                  # s: settled well before (a dithered run uses all of it)
     out = {}
     for shape in ("none", shaping):
         chip = {"chip": "falcon-fpga", "tap_scaling": "auto"}
