@@ -137,4 +137,26 @@ def run(quick: bool = False) -> Results:
         res.add(f"bandwidth_Bps.{key}", bw, "B/s", f"copy over the same working set, {threads} thread(s)")
         res.add(f"fraction_of_limit.{key}", roof / t_ours, "", "roofline time / step time (target >= 0.3 at 128x128x3)")
         res.add(f"cell_updates_per_s.{key}", prog.n_cells * prog.n_layers / t_ours, "1/s")
+        if key == "128x128x3":
+            _noise_shaping(res, prog, t_ours)
     return res
+
+
+def _noise_shaping(res: Results, prog, t_plain: float) -> None:
+    """Step time of the same program with error feedback and with dither (noise_shaping), on the
+    stencil back end and, side by side, on the CSR back end (``FixedModel``)."""
+    import dataclasses
+    from cnn_array.models.fixed import FixedModel
+    from cnn_array.models.stencil import StencilModel
+    for shaping in ("error_feedback", "dither"):
+        p = dataclasses.replace(prog, formats=dataclasses.replace(prog.formats, noise_shaping=shaping))
+        times = {}
+        for name, M in (("stencil", StencilModel), ("csr", FixedModel)):
+            m = M(p)
+            st = m.initial()
+            m.advance(st, 2)
+            times[name] = median_time(lambda: m.advance(st, 50), repeat=7) / 50  # noqa: B023
+        res.add(f"step_s.128x128x3.{shaping}", times["stencil"], "s", "stencil back end")
+        res.add(f"csr_step_s.128x128x3.{shaping}", times["csr"], "s", "CSR back end, same program")
+        res.add(f"noise_shaping_cost.{shaping}", times["stencil"] / t_plain, "x", "over the plain stencil step")
+        res.add(f"stencil_vs_csr.{shaping}", times["csr"] / times["stencil"], "x", "CSR time / stencil time")

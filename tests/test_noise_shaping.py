@@ -220,18 +220,14 @@ def test_noise_shaping_survives_program_files_and_exports(tmp_path, shaping) -> 
 
 
 def test_what_refuses_noise_shaping(tmp_path, capsys) -> None:
-    """Image templates (first-order cells) are refused on an error-feedback chip in one line; the
-    stencil back end says it has no noise shaping; a chip YAML with a bad value names it."""
-    from cnn_array import levels, library
+    """Image templates (first-order cells) are refused on an error-feedback chip in one line; a
+    chip YAML with a bad value names it."""
+    from cnn_array import library
     from cnn_array.cli import main
     from templates.program import program_card
     fm = dataclasses.replace(load_chip("falcon-fpga").formats, noise_shaping="error_feedback")
     with pytest.raises(ValueError, match="second-order"):
         program_card(library.load("EDGE"), -np.ones((8, 8)), fm)
-    prog = _prog("falcon-fpga", 0.05)
-    from cnn_array.problem import program_problem
-    why = levels.get("fixed", backend="stencil").supports(program_problem(prog))
-    assert why and "noise_shaping: error_feedback" in why and "csr" in why
     chip = tmp_path / "c.yaml"
     chip.write_text((Path(load_chip.__code__.co_filename).parent / "falcon-fpga.yaml").read_text()
                     .replace("tap_scaling", "x").replace("  acc_overflow: saturate",
@@ -239,3 +235,30 @@ def test_what_refuses_noise_shaping(tmp_path, capsys) -> None:
     assert main(["run", "plane-patch", "--chip", str(chip), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "noise_shaping" in err[0] and "error_feedback" in err[0] and "dither" in err[0]
+
+
+@pytest.mark.parametrize("shaping", ["error_feedback", "dither"])
+def test_the_parallel_stencil_back_end_gives_the_csr_words(shaping) -> None:
+    """A 70 x 70 x 3 grid (above the stencil's parallel threshold: rows split over the cores) with
+    noise shaping, a load and random words, run in uneven chunks: the stencil back end's words and
+    remainders equal the CSR back end's at the end."""
+    from cnn_array.models.stencil import PARALLEL_CELLS, StencilModel
+    fm = dataclasses.replace(load_chip("falcon-fpga").formats, tap_scaling="auto", noise_shaping=shaping,
+                             dither_seed=99)
+    t = assemble(plane(70, 70, (0.1, 0.1), jitter=0.2, seed=4), MAT, "navier", fixed=np.arange(70))
+    prog = program(t, fm, 0.05 * stable_step(omega_max(t), MAT.damping, "symplectic_euler"), "symplectic_euler",
+                   u_max=1e-3, f_max=0.2)
+    assert prog.n_cells >= PARALLEL_CELLS and StencilModel(prog).parallel
+    rng = np.random.default_rng(5)
+    f = prog.formats
+    x = rng.integers(f.state.min_raw // 64, f.state.max_raw // 64, (3, prog.n_cells))
+    w = rng.integers(f.vel.min_raw // 64, f.vel.max_raw // 64, (3, prog.n_cells))
+    words = np.broadcast_to(np.array([[[200, -100, 50]]]), (40, 1, 3)).copy()
+    out = []
+    for model in (FixedModel(prog), StencilModel(prog)):
+        st = model.initial(x, w)
+        for a, b in ((0, 7), (7, 8), (8, 40)):
+            model.advance(st, b - a, np.array([prog.n_cells - 1]), words[a:b])
+        out.append(st)
+    assert np.array_equal(out[0].x, out[1].x) and np.array_equal(out[0].w, out[1].w)
+    assert np.array_equal(out[0].e, out[1].e) and (out[0].e.any() == (shaping == "error_feedback"))

@@ -48,9 +48,6 @@ class FixedLevel(Level):
         if why:
             return why
         if self.options["backend"] == "stencil" and not StencilModel.applicable(problem.program):
-            if problem.program.datapath.shaped:
-                return (f"the stencil back end has no noise shaping (noise_shaping: "
-                        f"{problem.program.formats.noise_shaping}); use backend csr (the same words)")
             return ("the stencil back end needs a grid program with per-axis boundary rules; "
                     "use backend csr (any net)")
         return None

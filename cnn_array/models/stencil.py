@@ -29,6 +29,7 @@ from numba import njit, prange
 
 from cnn_array.halo import fill_halo
 from cnn_array.models.fixed import FixedModel, FixedState, load_arrays, trace_buffers
+from fixedpoint.kernels import dither_offset, ef_remainder
 from fixedpoint.kernels_f64 import EXACT_F64, cast_any, fit_any, rescale_any
 from fixedpoint.modes import EV_NONE
 from templates.datapath import KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, Boundary, Datapath
@@ -143,6 +144,39 @@ def _cell(b0, xo, wo, sc, kind, modes, c, checks):
     return nx, nw, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE) + np.int64((e3 | e4) != EV_NONE)
 
 
+@njit(cache=True, inline="always")
+def _cell_shaped(b0, xo, wo, ewo, euo, dw, du_in, sc, kind, modes, c, ef):
+    """``_cell`` of a second-order cell with noise-shaped casts (docs/fixed_point_model.md): the
+    error-feedback remainders ``ewo``, ``euo`` (0 without ``ef``) and the dither offsets ``dw``,
+    ``du_in`` (0 without dither) join the two casts' inputs; returns (x, w, e_w, e_u, events).
+    Both fits are always checked (the remainders and offsets widen the proven ranges)."""
+    rmode, omode, acc_omode = modes
+    sc_u, sc_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = c
+    a, e1 = fit_any(b0 * sc_u + (sc * wo) * sc_w + ewo + dw, a_lo, a_hi, a_bits, acc_omode)
+    nw, e2 = cast_any(a, d, v_lo, v_hi, v_bits, rmode, omode)
+    s = (nw if kind == KIND_SYMPLECTIC else wo) + euo + du_in
+    du, e4 = cast_any(s, dv, s_lo, s_hi, s_bits, rmode, omode)
+    nx, e3 = fit_any(xo + du, s_lo, s_hi, s_bits, omode)
+    new_ew = ef_remainder(a, nw, d, e2) if ef else a - a
+    new_eu = ef_remainder(s, du, dv, e4) if ef else s - s
+    return nx, nw, new_ew, new_eu, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE) + np.int64((e3 | e4) != EV_NONE)
+
+
+@njit(cache=True)
+def _copy_remainders(src, dst, R, C, into):
+    """Remainders (2, L, R * C) into (``into``) or out of the padded buffers dst (2, L, (R + 2) *
+    (C + 2)) of a step, interiors only."""
+    P = C + 2
+    for j in range(src.shape[0]):
+        for p in range(src.shape[1]):
+            for r in range(R):
+                for col in range(C):
+                    if into:
+                        dst[j, p, (r + 1) * P + col + 1] = src[j, p, r * C + col]
+                    else:
+                        src[j, p, r * C + col] = np.int64(dst[j, p, (r + 1) * P + col + 1])
+
+
 @cache
 def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
     """Compile the stencil step loop for one program's ``Datapath`` (modes and formats frozen in).
@@ -165,6 +199,7 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
     has_self_plane, has_bias, acc_check, du_check = layout
     modes = (rmode, omode, acc_omode)
     checks = (acc_check, du_check)
+    shaped, ef, dither, seed = dp.shaped, dp.ef, dp.dither, dp.seed
     # shifts as multiplies by powers of two (exact in both back ends; an int64 multiply by a
     # power-of-two constant compiles to the shift)
     c = (word(sc_u), word(sc_w), d, dv, word(s_lo), word(s_hi), s_bits, word(v_lo), word(v_hi), v_bits,
@@ -180,8 +215,8 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
         shape, blk, c_lo, c_hi, rrule, crule, r0, r1 = geom
         pl_start, pl_streamed, pl_row, pl_q, pl_off, pl_value, bn_dst, bn_q, bn_off, bn_row, bn_set, lay_set = plan
         planes, self_plane, self_const, bias, live_mask, still_k, still_start = coefs
-        xs, ws, ev_flat = bufs
-        state_x, state_w = io
+        xs, ws, ev_flat, es = bufs
+        state_x, state_w, state_e, k_start = io
         load_k, load_coef, load_words = loads
         ev_step, ev_cell = events
         trace_every, trace_k, trace_u, trace_w = trace
@@ -195,6 +230,10 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
         if bad_x >= 0 or bad_w >= 0 or bad_in:
             return bad_x, bad_w, bad_in                 # refused before any step ran
         _fill_halo(xs[0], R2 - 2, P - 2, rrule, crule)
+        if shaped:                                      # remainders into both step buffers
+            _copy_remainders(state_e, es[0], R2 - 2, P - 2, True)
+            _copy_remainders(state_e, es[1], R2 - 2, P - 2, True)
+        n_cells = (R2 - 2) * (P - 2)
         # compute range: flat indices P + 1 + c_lo .. P + c_hi (compute index 0 is row 1, col 1)
         nb = (c_hi - c_lo + blk - 1) // blk
         ev_blk = np.zeros(nb, np.int64)                 # events per block of a step
@@ -300,7 +339,32 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
                     flagged = 0
                     # two loops on purpose: one loop with the `hot` test inside does not vectorise
                     # (measured 1.2x slower at 128 x 128 x 3, 1.8x on 512 x 512 EDGE)
-                    if hot:
+                    if shaped:
+                        # noise-shaped casts (second order): remainders and dither offsets per
+                        # cell, events booked per live cell as they come
+                        ewp = es[cur, 0, p, o:o + n]
+                        eup = es[cur, 1, p, o:o + n]
+                        ewn = es[1 - cur, 0, p, o:o + n]
+                        eun = es[1 - cur, 1, p, o:o + n]
+                        for t in range(n):
+                            dw = word(0)
+                            dq = word(0)
+                            if dither:                  # global cell of padded flat index o + t
+                                cell = ((o + t) // P - 1) * (P - 2) + (o + t) % P - 1
+                                g = 2 * (p * n_cells + cell)
+                                dw = word(dither_offset(seed, k_start + k, g, d))
+                                dq = word(dither_offset(seed, k_start + k, g + 1, dv))
+                            nx, nw, e0, e1, e = _cell_shaped(ap[t], word(xp[t]), word(wp[t]), ewp[t], eup[t], dw, dq,
+                                                             scp[t] if has_self_plane else self_const, kind, modes, c,
+                                                             ef)
+                            xnp[t] = nx
+                            wnp[t] = nw
+                            ewn[t] = e0
+                            eun[t] = e1
+                            e &= lm[t]
+                            evb[t] += e
+                            blk_ev += e
+                    elif hot:
                         # the block had events last step (a net that saturates keeps doing so):
                         # book them per live cell as they come instead of counting them twice
                         for t in range(n):
@@ -325,6 +389,9 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
                         xnp[t] = xp[t]
                         if kind < 2:
                             wnp[t] = wp[t]
+                        if shaped:
+                            es[1 - cur, 0, p, o + t] = es[cur, 0, p, o + t]
+                            es[1 - cur, 1, p, o + t] = es[cur, 1, p, o + t]
                     if flagged:
                         # rare: a quiet block has events; recount them per live cell from the same
                         # inputs (the old words and the tap sums are still there)
@@ -346,6 +413,8 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
                             trace_w[row, p, t] = np.int64(wt[p, trace_k[t]])
         # first-order cells have no w: kept as given
         _unpack(xs[steps & 1], ws[steps & 1], state_x, state_w, R2 - 2, P - 2, ev_flat, ev_cell, kind < 2, narrow)
+        if shaped:
+            _copy_remainders(state_e, es[steps & 1], R2 - 2, P - 2, False)
         return bad_x, bad_w, bad_in
 
     return run
@@ -378,8 +447,6 @@ class StencilModel:
         bnd = grid_boundary(prog.nbr, prog.grid) if prog.grid is not None else None
         if bnd is None:
             raise ValueError("stencil model: the program is not a grid with per-axis boundary rules; use FixedModel")
-        if prog.datapath.shaped:
-            raise ValueError(f"stencil model: noise_shaping {prog.formats.noise_shaping} runs on FixedModel only")
         self.prog = prog
         self.dp = prog.datapath
         R, C = self.rows, self.cols = prog.grid
@@ -479,9 +546,12 @@ class StencilModel:
         self._xs = np.zeros((2, L, (R + 2) * P), word)
         self._ws = np.zeros((2, L, (R + 2) * P), word)
         self._ev_flat = np.zeros(M, np.int64)                # events per cell of the compute range
+        # error-feedback remainders of two steps (noise-shaped programs), padded like the state
+        self._es = np.zeros((2, 2, L, (R + 2) * P) if self.dp.shaped else (2, 2, 1, 1), word)
         self._load_key: bytes | None = None
         self._load_cache: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
-        self.layout = (has_self_plane, has_bias, acc_max > self.dp.a_hi, self._du_may_overflow())
+        shaped = self.dp.shaped                              # both fits always checked (_cell_shaped)
+        self.layout = (has_self_plane, has_bias, shaped or acc_max > self.dp.a_hi, shaped or self._du_may_overflow())
         self._run = _kernel(self.dp, self.f64, self.layout, self.parallel)
         # the kernel's argument groups that do not change between calls
         self._geom = (self.shape, self.block, self.span[0], self.span[1], self.rrule, self.crule, *self.rows_run)
@@ -489,7 +559,7 @@ class StencilModel:
                       self.bn_q, self.bn_off, self.bn_row, self.bn_set, self.lay_set)
         self._coefs = (self.planes, self.self_plane, self.self_const, self.bias, self.live_mask, self.still_k,
                        self.still_start)
-        self._bufs = (self._xs, self._ws, self._ev_flat)
+        self._bufs = (self._xs, self._ws, self._ev_flat, self._es)
 
     def bytes_per_step(self) -> int:
         """Bytes a step streams over its compute range: the coefficient planes, per-cell self and
@@ -533,6 +603,9 @@ class StencilModel:
         else:
             acc = float((taps * 2.0 ** self.dp.sh_u + sc * w_max * 2.0 ** self.dp.sh_w).max())
         d, dv = self.dp.d, self.dp.dv
+        if self.dp.shaped:                  # remainders and dither: up to 1.5 output LSB more per cast
+            acc += 2.0 ** (d + 1)
+            w_max += 2.0 ** (dv + 1)
         worst = max(acc * 2.0 ** max(0, -d), w_max * 2.0 ** max(0, -dv))   # left shifts too
         return max(f.state.word_bits, f.vel.word_bits) <= 52 and worst < EXACT_F64, acc
 
@@ -548,9 +621,8 @@ class StencilModel:
 
     @staticmethod
     def applicable(prog: Program) -> bool:
-        """Whether the program can run on the stencil path: a grid with per-axis boundary rules and
-        no noise shaping (error-feedback remainders and dither run on the CSR back end only)."""
-        return prog.grid is not None and grid_boundary(prog.nbr, prog.grid) is not None and not prog.datapath.shaped
+        """Whether the program can run on the stencil path: a grid with per-axis boundary rules."""
+        return prog.grid is not None and grid_boundary(prog.nbr, prog.grid) is not None
 
     # the same state words and input quantization as the CSR model (they depend on the program only)
     def left_out(self) -> list[str]:
@@ -601,7 +673,8 @@ class StencilModel:
         # allocation or page faults per call), checks every word, runs the steps and unpacks
         ev = np.zeros(steps, np.int64)
         bad_x, bad_w, bad_in = self._run(
-            steps, self._geom, self._plan, self._coefs, self._bufs, (state.x, state.w), (load_k, load_coef, lw),
+            steps, self._geom, self._plan, self._coefs, self._bufs, (state.x, state.w, state.e, int(state.steps)),
+            (load_k, load_coef, lw),
             (ev, state.events_per_cell), (int(trace_every), (tc // C + 1) * P + tc % C + 1 if tc.size else tc, tu, tw))
         if bad_in:
             raise ValueError(f"stencil model: input words outside the state format {f.state}; "
