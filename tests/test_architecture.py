@@ -136,7 +136,9 @@ def test_every_command_and_scene_knows_every_level():
 @pytest.mark.parametrize("folder", ["cnn_array", "templates", "fixedpoint", "haptics", "docs", "tests", "rtl", "bench",
                                     "README.md"])
 def test_no_reference_to_documents_outside_the_repository(folder):
-    pat = re.compile(r"DESIGN(\.md)?( section)? ?§?\d|shared/DESIGN|\.\./shared")
+    # the outside design document and its folder, spelled in pieces so this test does not cite them itself
+    doc, folder_name = "DES" + "IGN", "sha" + "red"
+    pat = re.compile(doc + r"(\.md)?( section)? ?§?\d|" + folder_name + "/" + doc + r"|\.\./" + folder_name)
     where = ROOT / folder
     files = [where] if where.is_file() else sorted(where.rglob("*"))
     hits = [f"{p.relative_to(ROOT)}:{i + 1}" for p in files
