@@ -13,7 +13,7 @@
 - **steady state**: with ``steady_tol`` (m/s) a second-order run is steady ("reached") once it
   has stopped moving *and* the state is at the equilibrium of the continuous problem: the
   residual F - K u (float operator, dequantized state) displaces by at most ``static_tol`` of the
-  static solution (``cnn_array.precision.Statics``; that displacement is the state's error
+  static solution (``cnn_array.models.exact.Statics``; that displacement is the state's error
   against the exact static solution). Stopped moving: every velocity below ``steady_tol``, or on
   a digital level words that did not change over a chunk, or that moved over it by less than
   ``steady_tol`` x its duration or ``FLICKER_LSB`` state LSBs (words that flicker in a limit cycle
@@ -32,7 +32,8 @@ import numpy as np
 
 from cnn_array.levels.base import NOTHING, Level, Record, State, Trace
 from cnn_array.loads import Loads
-from cnn_array.precision import DEFAULT_TOL, Statics
+from cnn_array.models.exact import Statics
+from cnn_array.precision import DEFAULT_TOL
 from cnn_array.problem import Problem
 
 __all__ = ["Checks", "CHUNK", "chunk_length", "Driver", "FLICKER_LSB", "growth_limit", "Outcome", "STORM_FRACTION"]
@@ -102,6 +103,7 @@ class Driver:
     record: Record = NOTHING
     checks: Checks = field(default_factory=Checks)
     keep: bool = True            # keep per-step events and cycles for the Outcome (False: a loop that runs for hours)
+    statics: Statics | None = None    # the problem's factorised K for the steady residual (built when first needed)
 
     def __post_init__(self) -> None:
         if self.state is None:
@@ -110,7 +112,6 @@ class Driver:
         self.stopped = ""
         self.steady: str | None = None
         self.wall_s = 0.0
-        self._statics: Statics | None = None
         self._residual: dict | None = None
         self._t: list[np.ndarray] = []
         self._u: list[np.ndarray] = []
@@ -160,13 +161,13 @@ class Driver:
         p = self.problem
         if p.kind != "second_order" or p.template is None:
             return None
-        if self._statics is None:
-            self._statics = Statics(p.template)
+        if self.statics is None:
+            self.statics = Statics(p.template)
         F = np.zeros((p.n_layers, p.n_cells))
         if loads is not None and len(loads):
             np.add.at(F.T, loads.cells, loads.sample(self.state.steps, 1, p.h)[0])
         u, _ = self.level.to_si(self.state)
-        r, du, rel = self._statics.error(u, F)
+        r, du, rel = self.statics.error(u, F)
         return {"force_n": r, "displacement_m": du, "relative": rel, "tol": self.checks.static_tol}
 
     def _words(self) -> tuple[np.ndarray, ...] | None:

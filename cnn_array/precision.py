@@ -16,7 +16,8 @@ against the exact static solution of the continuous problem, split in two parts.
 Their sum is the predicted bound, relative to the largest static displacement. The run is refused
 above ``tol`` unless accepted (``cnnchip run --accept-imprecise``). After a run ``Statics`` measures
 the residual F - K u of the continuous problem (float operator, dequantized state) and the
-displacement it implies, which is what "steady" means (``cnn_array.driver``).
+displacement it implies (``cnn_array.models.exact.Statics``), which is what "steady" means
+(``cnn_array.driver``).
 """
 from __future__ import annotations
 
@@ -26,49 +27,16 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from cnn_array.models.exact import Statics
 from fixedpoint import to_float
 from templates.program import Program
 from templates.template import Template
 
-__all__ = ["DEFAULT_TOL", "DENSE_UNKNOWNS", "Precision", "predict", "Statics"]
+__all__ = ["DEFAULT_TOL", "DENSE_UNKNOWNS", "Precision", "predict"]
 
 DEFAULT_TOL = 1e-2          # static error tolerance, relative to the largest static displacement
 DENSE_UNKNOWNS = 3000       # free unknowns up to which the deadband bound is computed exactly
 _NEAREST = ("half_even", "half_up", "half_down", "half_zero", "half_away")
-
-
-class Statics:
-    """The equilibrium K u = F of a template's free cells (one sparse LU, reused)."""
-
-    def __init__(self, t: Template) -> None:
-        self.t = t
-        self.free = np.tile(~t.fixed, t.n_layers)
-        K = t.stiffness_matrix().tocsr()
-        self.K = K
-        try:
-            self.lu = spla.splu(K[self.free][:, self.free].tocsc())
-        except RuntimeError:
-            raise ValueError("K is singular on the free cells; the net is not held, add fixed cells") from None
-
-    def solve(self, F: np.ndarray) -> np.ndarray:
-        """Static displacement (L, n) m under forces F (L, n) N (fixed cells at 0)."""
-        u = np.zeros(self.free.size)
-        u[self.free] = self.lu.solve(np.asarray(F, np.float64).ravel()[self.free])
-        return u.reshape(self.t.n_layers, self.t.n_cells)
-
-    def residual(self, u: np.ndarray, F: np.ndarray) -> np.ndarray:
-        """F - K u (L, n) N on the free cells (0 on fixed cells): the unbalanced force of state u (m)."""
-        r = np.asarray(F, np.float64).ravel() - self.K @ np.asarray(u, np.float64).ravel()
-        r[~self.free] = 0.0
-        return r.reshape(self.t.n_layers, self.t.n_cells)
-
-    def error(self, u: np.ndarray, F: np.ndarray) -> tuple[float, float, float]:
-        """(max |F - K u| N, max |K^-1 (F - K u)| m, the latter over max |K^-1 F|): how far state u
-        is from the equilibrium under F, as a force and as a displacement."""
-        r = self.residual(u, F)
-        du = self.solve(r)
-        ref = float(np.abs(self.solve(F)).max())
-        return float(np.abs(r).max()), float(np.abs(du).max()), float(np.abs(du).max() / ref) if ref > 0 else 0.0
 
 
 @dataclass(frozen=True)
@@ -144,14 +112,6 @@ class Precision:
                 "saturated": self.saturated, "imprecise": self.imprecise}
 
 
-def _chip_operator(prog: Program) -> sp.csr_matrix:
-    """C (L n x L n): the dequantized tap words as a matrix, C u = sum of tap x state (state units)."""
-    L, n = prog.n_layers, prog.n_cells
-    c = to_float(prog.coef, prog.tap_format)
-    p, q, i, s = np.nonzero(c * (prog.nbr >= 0)[None, None])
-    return sp.csr_matrix((c[p, q, i, s], (p * n + i, q * n + prog.nbr[i, s])), shape=(L * n, L * n))
-
-
 def _deadband_residual(prog: Program) -> np.ndarray:
     """Rbar (L n,) state units: the largest |C u + b F| per cell a frozen state can keep. 0 with
     error feedback: a state whose words and remainders all stop changing has acc = w 2^d exactly
@@ -180,15 +140,15 @@ def _worst_response(C: sp.csc_matrix, lu, R: np.ndarray) -> tuple[float, bool]:
 
 
 def predict(prog: Program, t: Template, F: np.ndarray, tol: float = DEFAULT_TOL,
-            load_cells: np.ndarray | None = None) -> Precision:
+            load_cells: np.ndarray | None = None, statics: Statics | None = None) -> Precision:
     """The static precision of second-order program ``prog`` (of template ``t``) under peak forces
     ``F`` (L, n) N (see the module docstring); ``load_cells``: the loaded cells, for the
-    loads-that-vanish check."""
+    loads-that-vanish check; ``statics``: ``t``'s factorised K when the caller has it."""
     f = prog.formats
     free = np.tile(~prog.fixed, prog.n_layers)
-    exact = Statics(t).solve(F)
+    exact = (statics or Statics(t)).solve(F)
     u_ref = float(np.abs(exact).max())
-    C = _chip_operator(prog)[free][:, free].tocsc()
+    C = prog.tap_matrix()[free][:, free].tocsc()
     Fw = prog.force_words(np.asarray(F, np.float64).T).T                  # (L, n) raw force words
     rhs = -(np.tile(to_float(prog.input_coef, prog.tap_format), prog.n_layers) * to_float(Fw, f.state).ravel())
     us = np.zeros(free.size)

@@ -18,6 +18,7 @@ import numpy as np
 from cnn_array import levels
 from cnn_array.driver import Checks, Driver, growth_limit
 from cnn_array.levels import NOTHING, Record
+from cnn_array.models.exact import Statics
 from cnn_array.precision import DEFAULT_TOL, predict
 from cnn_array.problem import Problem, run_steps, scene_problem
 from cnn_array.provenance import versions
@@ -89,10 +90,12 @@ def run_scene(sc: Scene, model: str | None = None, force_unstable: bool = False,
     else:
         report["left_out"] = []
     warnings: list[str] = []
+    statics = None
     if sc.kind == "deformation":
         report = {"stability": check_stability(p.template, sc, force_unstable), **report}
         if level.digital and p.program is not None:
-            pr = predict(p.program, p.template, p.loads.peak(p.n_cells), tol, p.loads.cells)
+            statics = Statics(p.template)              # one factorisation for the guard and the steady test
+            pr = predict(p.program, p.template, p.loads.peak(p.n_cells), tol, p.loads.cells, statics)
             report["precision"] = pr.as_dict()
             if pr.imprecise and not accept_imprecise:
                 raise ValueError(f"{sc.source}: {pr.warnings()[0]}; or pass --accept-imprecise")
@@ -106,7 +109,7 @@ def run_scene(sc: Scene, model: str | None = None, force_unstable: bool = False,
     elif sc.kind == "deformation":
         report["left_out"].append("trace not recorded (not in outputs)")
     checks = Checks(growth_limit=growth_limit(p), steady_tol=sc.steady_tol, static_tol=tol)
-    drv = Driver(level, p, record=record, checks=checks, keep=False)        # per-step series are not reported
+    drv = Driver(level, p, record=record, checks=checks, keep=False, statics=statics)   # per-step series not reported
     out = drv.run(total, p.loads if sc.kind == "deformation" else None, progress=progress,
                   label=f"{sc.name} [{level.name}]")
     st = out.state

@@ -171,6 +171,16 @@ class Program:
         """The chip arithmetic of one step (shifts, word ranges, modes) as one value."""
         return datapath(self.kind, self.integrator, self.formats, self.tap_shift)
 
+    def tap_matrix(self, quantized: bool = True):
+        """The taps as a sparse (L n, L n) matrix C, C u = sum over taps of coefficient x source
+        (state units): the chip's dequantized tap words, or with ``quantized=False`` the exact
+        folded coefficients."""
+        import scipy.sparse as sp
+        L, n = self.n_layers, self.n_cells
+        c = to_float(self.coef, self.tap_format) if quantized else self.coef_float
+        p, q, i, s = np.nonzero(c * (self.nbr >= 0)[None, None])
+        return sp.csr_matrix((c[p, q, i, s], (p * n + i, q * n + self.nbr[i, s])), shape=(L * n, L * n))
+
     def state_words(self, x: np.ndarray) -> np.ndarray:
         """Raw state words (int64, flat) of state-unit values ``x`` (a first-order initial state):
         rounded half to even and saturated, as the host loads them."""

@@ -16,7 +16,8 @@ import pytest
 from cnn_array import levels
 from cnn_array.cli import main
 from cnn_array.driver import Checks, Driver
-from cnn_array.precision import DEFAULT_TOL, Statics, predict
+from cnn_array.models.exact import Statics
+from cnn_array.precision import DEFAULT_TOL, predict
 from cnn_array.problem import scene_problem
 from cnn_array.scene import load_scene
 from cnn_array.studies import precision as study

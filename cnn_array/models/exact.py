@@ -17,7 +17,7 @@ import scipy.sparse.linalg as spla
 
 from templates.template import Template
 
-__all__ = ["equilibrium", "MAX_EXACT_DOFS", "ModalSolution"]
+__all__ = ["equilibrium", "MAX_EXACT_DOFS", "ModalSolution", "Statics"]
 
 MAX_EXACT_DOFS = 6000
 
@@ -26,17 +26,49 @@ def _free(t: Template) -> np.ndarray:
     return np.tile(~t.fixed, t.n_layers)
 
 
+_SINGULAR = "equilibrium: K is singular on the free cells; the net is not held, add fixed cells"
+
+
+class Statics:
+    """The equilibrium K u = F of a template's free cells (one sparse LU, reused for every solve)."""
+
+    def __init__(self, t: Template) -> None:
+        self.t = t
+        self.free = _free(t)
+        self.K = t.stiffness_matrix().tocsr()
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                self.lu = spla.splu(self.K[self.free][:, self.free].tocsc())
+        except RuntimeError:
+            raise ValueError(_SINGULAR) from None
+
+    def solve(self, F: np.ndarray) -> np.ndarray:
+        """Static displacement (L, n) m under forces F (L, n) N (fixed cells at 0)."""
+        u = np.zeros(self.free.size)
+        u[self.free] = self.lu.solve(np.asarray(F, np.float64).ravel()[self.free])
+        if not np.all(np.isfinite(u)):
+            raise ValueError(_SINGULAR)
+        return u.reshape(self.t.n_layers, self.t.n_cells)
+
+    def residual(self, u: np.ndarray, F: np.ndarray) -> np.ndarray:
+        """F - K u (L, n) N on the free cells (0 on fixed cells): the unbalanced force of state u (m)."""
+        r = np.asarray(F, np.float64).ravel() - self.K @ np.asarray(u, np.float64).ravel()
+        r[~self.free] = 0.0
+        return r.reshape(self.t.n_layers, self.t.n_cells)
+
+    def error(self, u: np.ndarray, F: np.ndarray) -> tuple[float, float, float]:
+        """(max |F - K u| N, max |K^-1 (F - K u)| m, the latter over max |K^-1 F|): how far state u
+        is from the equilibrium under F, as a force and as a displacement."""
+        r = self.residual(u, F)
+        du = self.solve(r)
+        ref = float(np.abs(self.solve(F)).max())
+        return float(np.abs(r).max()), float(np.abs(du).max()), float(np.abs(du).max() / ref) if ref > 0 else 0.0
+
+
 def equilibrium(t: Template, F: np.ndarray) -> np.ndarray:
     """Static displacement (L, n) m solving K u = F on the free cells (sparse direct solve)."""
-    free = _free(t)
-    K = t.stiffness_matrix().tocsr()[free][:, free].tocsc()
-    u = np.zeros(t.n_layers * t.n_cells)
-    with warnings.catch_warnings(record=True) as caught:        # a singular K warns; said below in one line
-        warnings.simplefilter("always")
-        u[free] = spla.spsolve(K, np.asarray(F, dtype=np.float64).ravel()[free])
-    if caught or not np.all(np.isfinite(u)):
-        raise ValueError("equilibrium: K is singular on the free cells; the net is not held, add fixed cells")
-    return u.reshape(t.n_layers, t.n_cells)
+    return Statics(t).solve(F)
 
 
 class ModalSolution:

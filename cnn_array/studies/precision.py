@@ -7,7 +7,7 @@ pull at the far corner, ``until: steady``), loaded with ``cnn_array.scene.load_s
 
 1. as the CLI runs it (``cnnchip run``): the precision guard may refuse it (``refused``);
 2. accepted (``--accept-imprecise``), to measure what the chip gives: the static error
-   max |u - u*| / max |u*| against the exact static solution u* (``cnn_array.precision.Statics``),
+   max |u - u*| / max |u*| against the exact static solution u* (``cnn_array.models.exact.Statics``),
    the steady-state verdict (reached, frozen, not reached) and every warning.
 
 A case is a **silent failure** when it was neither refused nor warned about and its error exceeds
@@ -224,7 +224,7 @@ def _scene_text(c: dict, mesh: Path, chip: str, corner: int, dt: float, steady_t
 def write_case(c: dict, folder: Path) -> tuple[Path, np.ndarray, dict]:
     """Write case ``c``'s mesh, chip variant and scene YAML into ``folder``; return the scene's path,
     the exact static solution u* (L, n) m and the case facts (cells, stable step, dt, max |u*|)."""
-    from cnn_array.precision import Statics
+    from cnn_array.models.exact import Statics
     from cnn_array.stability import step_stability
     from templates.material import Material
     from templates.meshfile import load_mesh

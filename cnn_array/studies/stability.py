@@ -163,18 +163,10 @@ def amplification(prog, quantized: bool = False) -> np.ndarray:
     words (dequantized) instead of the exact folded values.
     """
     from fixedpoint import to_float
-    L, n = prog.n_layers, prog.n_cells
-    if quantized:
-        coef = to_float(prog.coef, prog.tap_format)
-        self_c = to_float(prog.self_coef, prog.formats.coef)
-    else:
-        coef, self_c = prog.coef_float, prog.self_float
-    C = np.zeros((L * n, L * n))
-    p, q, i, s = np.nonzero(coef)
-    j = prog.nbr[i, s]
-    np.add.at(C, (p * n + i, q * n + j), coef[p, q, i, s])
+    L = prog.n_layers
+    self_c = to_float(prog.self_coef, prog.formats.coef) if quantized else prog.self_float
     free = np.flatnonzero(np.tile(~prog.fixed, L))
-    C = C[np.ix_(free, free)]
+    C = prog.tap_matrix(quantized).toarray()[np.ix_(free, free)]
     D = np.diag(np.asarray(self_c, np.float64).ravel()[free])
     if prog.kind == "first_order":
         return C + D
