@@ -38,7 +38,7 @@ import yaml
 from cnn_array.microarch import MicroArch, active_taps, space_variant
 from templates.yamlio import load_yaml
 from templates.atomic import write_bytes_atomic, write_text_atomic
-from templates.export import Memory, export, hex_image
+from templates.export import Memory, export, hex_image, memories
 from templates.datapath import KINDS, Boundary
 from templates.program import BOUNDARY_RULES, Program, grid_table
 
@@ -284,6 +284,9 @@ def check_supported(prog: Program, ma: MicroArch, host_words: int = 0) -> None:
     if ma.pes > cols:
         raise ValueError(f"pes={ma.pes} exceeds the {cols} grid columns: every PE needs a column stripe; "
                          f"lower microarch.pes")
+    if ma.pes > 99 or ma.multipliers_per_pe > 99:
+        raise ValueError(f"pes={ma.pes}, multipliers_per_pe={ma.multipliers_per_pe}: the RTL names its lane "
+                         "ROM files with two digits each; use at most 99")
     if prog.n_layers > 64:
         raise ValueError(f"{prog.n_layers} layers: the RTL tap list holds at most 64")
     for what, fm in (("state", f.state), ("velocity", f.vel), ("coef", f.coef)):
@@ -350,7 +353,6 @@ def rtl_params(prog: Program, ma: MicroArch, manifest: dict, steps: int, host_wo
     rr, cr, use_nbr = _boundary(prog, manifest)
     rom, _ = tap_lists(prog, manifest)
     num, den = _bus_ratio(ma)
-    wpc = int(mems["coef"]["words_per_cell"]) if "coef" in mems else 1
     return {
         "ROWS": rows, "COLS": cols, "L": L, "P": ma.pes, "K": ma.multipliers_per_pe,
         "W": ma.template_words_per_cycle, "SV": int(space_variant(prog)), "D": ma.pipeline_depth,
@@ -362,10 +364,9 @@ def rtl_params(prog: Program, ma: MicroArch, manifest: dict, steps: int, host_wo
         "AB": f.acc_bits, "KIND": dp.kind,
         "RMODE": dp.rounding, "OMODE": dp.overflow, "AMODE": dp.acc_overflow,
         "BND_R": int(Boundary.of(rr)), "BND_C": int(Boundary.of(cr)),
-        "TMAX": rom.shape[1], "WPC": max(wpc, 1),
-        "SELF_LS": int(mems["self_coef"]["layers_stored"]) if "self_coef" in mems else 1,
+        "TMAX": rom.shape[1],
         "BIAS_LS": int(mems["bias"]["layers_stored"]) if "bias" in mems else 1,
-        "NBW": int(mems["nbr"]["width"]) if "nbr" in mems else 2, "OW": max(1, wpc.bit_length()),
+        "NBW": int(mems["nbr"]["width"]) if "nbr" in mems else 2,
         "HAS_COEF": int("coef" in mems), "HAS_SELF": int("self_coef" in mems),
         "HAS_INPUT": int("input_coef" in mems and prog.kind == "second_order"),
         "HAS_BIAS": int("bias" in mems), "HAS_FIXED": int("fixed" in mems), "HAS_NBR": int(use_nbr and "nbr" in mems),
@@ -379,6 +380,43 @@ def _image(path: Path, name: str, words: np.ndarray, width: int, layout: str) ->
     """A ``$readmemh`` image in the export's own format (templates.export.hex_image)."""
     mem = Memory(name, np.ascontiguousarray(np.asarray(words, np.int64).ravel()), width, True, "", layout)
     write_bytes_atomic(path, hex_image(mem))
+
+
+def lane_images(prog: Program, params: dict[str, int], rom: np.ndarray, ntaps: np.ndarray) -> dict[str, np.ndarray]:
+    """The lane ROM images of ``rtl/cnn_tmem.v``, ``{file name: words}``: PE k's lane g holds, at
+    word ``(local cell * L + layer) * NG + group``, the coefficient word of tap ``group * G + g``
+    of the layer's tap list for that cell of its stripe (0 past the list), taken from the export's
+    coef / self_coef / input_coef memories (:func:`templates.export.memories`)."""
+    rows, cols = prog.grid
+    L, P, K, W = params["L"], params["P"], params["K"], params["W"]
+    G = W if params["SV"] and W < K else K
+    tmax = rom.shape[1]
+    ng = -(-tmax // G)
+    every_cell = bool(params["SV"] or params["HAS_INPUT"])
+    mems = {m.name: m for m in memories(prog)[0]}
+    pad = np.zeros((L, ng * G), np.int64)
+    pad[:, :tmax] = rom
+    pad[np.arange(ng * G)[None, :] >= ntaps[:, None]] = 0
+    ent = pad.reshape(L, ng, G)                                 # [layer, group, lane]
+    typ, off = ent & 3, ent >> 12
+    wpc = int(mems["coef"].extra["words_per_cell"]) if "coef" in mems else 1
+    sls = len(mems["self_coef"].words) // prog.n_cells if "self_coef" in mems else 1
+    layer = np.arange(L)[:, None, None]
+
+    def take(name: str, addr: np.ndarray) -> np.ndarray:
+        return mems[name].words[addr] if name in mems else np.zeros(addr.shape, np.int64)
+    out = {}
+    for k in range(P):
+        c0, c1 = k * cols // P, (k + 1) * cols // P
+        r, cl = np.divmod(np.arange(rows * (c1 - c0)), c1 - c0)
+        cells = (r * cols + c0 + cl) if every_cell else np.zeros(1, np.int64)
+        cell = cells[:, None, None, None]
+        words = np.where(typ == TYPE_TAP, take("coef", cell * wpc + off), 0)
+        words = np.where(typ == TYPE_SELF, take("self_coef", cell * sls + (layer if sls > 1 else 0)), words)
+        words = np.where(typ == TYPE_INPUT, take("input_coef", np.broadcast_to(cell, words.shape)), words)
+        for g in range(G):
+            out[f"tm_p{k:02d}_l{g:02d}.hex"] = words[..., g].ravel()
+    return out
 
 
 def prepare(case: RtlCase, run_dir: str | os.PathLike) -> dict[str, int]:
@@ -396,6 +434,9 @@ def prepare(case: RtlCase, run_dir: str | os.PathLike) -> dict[str, int]:
     sb, vb = params["SB"], params["VB"]
     _image(out / "taps.hex", "taps", rom, 32, "addr = layer * TMAX + tap; off << 12 | s << 8 | q << 2 | type")
     _image(out / "ntaps.hex", "ntaps", ntaps, 16, "addr = layer; T_p")
+    for name, words in lane_images(prog, params, rom, ntaps).items():
+        _image(out / name, name[:-4], words, params["CB"],
+               "addr = (local cell * L + layer) * NG + group; coefficient of tap group * G + lane")
     _image(out / "nwords.hex", "nwords", counts, 32, "addr = step; host words written before the step")
     _image(out / "x0.hex", "x0", case.x0.T, sb, "addr = cell * L + layer; initial u (or x)")
     _image(out / "w0.hex", "w0", case.w0.T, vb, "addr = cell * L + layer; initial w")

@@ -7,8 +7,10 @@
 //   host_words   the host's next LANES words {cell * L + layer, force word}; host_take of them
 //                are accepted in a cycle (the modelled bus sets the pace)
 //   busy         high for every cycle of a step; step_cycles = length of the last step
-//   ld_*         write one (cell, layer) of the initial state into both banks (when idle)
-//   dbg_*        read one (cell, layer) of the current state (asynchronous, when idle)
+//   ld_*         write one (cell, layer) of the initial state into bank ld_b (when idle; load
+//                both banks: fixed cells are never written back)
+//   dbg_*        read one (cell, layer) of the current state (when idle): the word of the
+//                address of one cycle is on dbg_u / dbg_w in the next (synchronous read)
 //   events       saturation/wrap events of the last step
 `default_nettype none
 
@@ -24,6 +26,7 @@ module cnn_chip (
     step_cycles,
     events,
     ld_en,
+    ld_b,
     ld_r,
     ld_c,
     ld_p,
@@ -69,20 +72,14 @@ module cnn_chip (
     parameter integer BND_R = 0;        // 0 open, 1 wrap, 2 replicate
     parameter integer BND_C = 0;
     parameter integer TMAX = 14;
-    parameter integer WPC = 24;
-    parameter integer SELF_LS = 1;
     parameter integer BIAS_LS = 1;
     parameter integer NBW = 6;
-    parameter integer OW = 9;
     parameter integer HAS_COEF = 1;
     parameter integer HAS_SELF = 1;
     parameter integer HAS_INPUT = 1;
     parameter integer HAS_BIAS = 0;
     parameter integer HAS_FIXED = 1;
     parameter integer HAS_NBR = 0;
-    parameter COEF_FILE = "coef.hex";
-    parameter SELF_FILE = "self_coef.hex";
-    parameter INPUT_FILE = "input_coef.hex";
     parameter BIAS_FILE = "bias.hex";
     parameter FIXED_FILE = "fixed.hex";
     parameter NBR_FILE = "nbr.hex";
@@ -100,6 +97,9 @@ module cnn_chip (
     localparam integer FAW = cnn_abits(N * L);
     localparam integer LANES = (BUS_NUM + BUS_DEN - 1) / BUS_DEN;
     localparam integer HWW = FAW + SB;
+    localparam integer NG = (TMAX + G - 1) / G;
+    localparam integer TCL = (SV != 0 || HAS_INPUT != 0) ? 1 : 0;
+    localparam integer TAW = cnn_abits(((TCL != 0) ? ROWS * ((COLS + P - 1) / P) : 1) * L * NG);
 
     input wire clk;
     input wire rst;
@@ -112,6 +112,7 @@ module cnn_chip (
     output wire [31:0] step_cycles;
     output wire [31:0] events;
     input wire ld_en;
+    input wire ld_b;
     input wire [RWB-1:0] ld_r;
     input wire [CCW-1:0] ld_c;
     input wire [LWB-1:0] ld_p;
@@ -145,10 +146,7 @@ module cnn_chip (
         .last(bus_last));
 
     // ------------------------------------------------------------------ template memories
-    wire [P*G*2-1:0] ln_sel;
-    wire [P*G*CWB-1:0] ln_cell;
-    wire [P*G*LWB-1:0] ln_p;
-    wire [P*G*OW-1:0] ln_off;
+    wire [P*TAW-1:0] ln_addr;
     wire [P*G*CB-1:0] ln_data;
     wire [P*CWB-1:0] b_cell;
     wire [P*LWB-1:0] b_p;
@@ -159,38 +157,44 @@ module cnn_chip (
     wire [P*G*4-1:0] nb_slot;
     wire [P*G-1:0] nb_present;
 
-    cnn_tmem #(.N(N), .L(L), .P(P), .G(G), .CB(CB), .AB(AB), .WPC(WPC), .SELF_LS(SELF_LS),
-               .BIAS_LS(BIAS_LS), .NBW(NBW), .OW(OW), .HAS_COEF(HAS_COEF), .HAS_SELF(HAS_SELF),
-               .HAS_INPUT(HAS_INPUT), .HAS_BIAS(HAS_BIAS), .HAS_FIXED(HAS_FIXED), .HAS_NBR(HAS_NBR),
-               .COEF_FILE(COEF_FILE), .SELF_FILE(SELF_FILE), .INPUT_FILE(INPUT_FILE),
+    cnn_tmem #(.ROWS(ROWS), .COLS(COLS), .L(L), .P(P), .G(G), .TMAX(TMAX), .TAW(TAW), .TCL(TCL), .CB(CB),
+               .AB(AB), .BIAS_LS(BIAS_LS), .NBW(NBW), .HAS_LANE(HAS_COEF | HAS_SELF | HAS_INPUT),
+               .HAS_BIAS(HAS_BIAS), .HAS_FIXED(HAS_FIXED), .HAS_NBR(HAS_NBR),
                .BIAS_FILE(BIAS_FILE), .FIXED_FILE(FIXED_FILE), .NBR_FILE(NBR_FILE)) u_tmem (
-        .ln_sel(ln_sel), .ln_cell(ln_cell), .ln_p(ln_p), .ln_off(ln_off), .ln_data(ln_data),
+        .clk(clk), .ln_addr(ln_addr), .ln_data(ln_data),
         .b_cell(b_cell), .b_p(b_p), .b_data(b_data), .f_cell(f_cell), .f_data(f_data),
         .nb_cell(nb_cell), .nb_slot(nb_slot), .nb_present(nb_present));
 
     // ------------------------------------------------------------------ force memory (host writes)
+    // one copy per PE (each has one synchronous read port); the bus writes every copy
     wire [P*CWB-1:0] frc_cell;
     wire [P*LWB-1:0] frc_p;
     wire [P*SB-1:0] frc_data;
     genvar k;
     generate
-        if (HAS_INPUT != 0) begin : g_force
-            reg [SB-1:0] fmem [0:N*L-1];
-            integer i, j;
-            initial
-                for (i = 0; i < N * L; i = i + 1)
-                    fmem[i] = {SB{1'b0}};
-            always @(posedge clk)
-                for (j = 0; j < LANES; j = j + 1)
-                    if (bus_wr[j])
-                        fmem[bus_words[j*HWW+SB +: FAW]] <= bus_words[j*HWW +: SB];
-            for (k = 0; k < P; k = k + 1) begin : g_rd
-                assign frc_data[k*SB +: SB] = fmem[{{(32-CWB){1'b0}}, frc_cell[k*CWB +: CWB]} * L
-                                                   + {{(32-LWB){1'b0}}, frc_p[k*LWB +: LWB]}];
+        for (k = 0; k < P; k = k + 1) begin : g_force
+            if (HAS_INPUT != 0) begin : g_mem
+                reg [SB-1:0] fmem [0:N*L-1];
+                reg [SB-1:0] rd;
+                integer i, j;
+                initial
+                    for (i = 0; i < N * L; i = i + 1)
+                        fmem[i] = {SB{1'b0}};
+                always @(posedge clk) begin
+                    for (j = 0; j < LANES; j = j + 1)
+                        if (bus_wr[j])
+                            fmem[bus_words[j*HWW+SB +: FAW]] <= bus_words[j*HWW +: SB];
+                    rd <= fmem[{{(32-CWB){1'b0}}, frc_cell[k*CWB +: CWB]} * L
+                               + {{(32-LWB){1'b0}}, frc_p[k*LWB +: LWB]}];
+                end
+                assign frc_data[k*SB +: SB] = rd;
+            end else begin : g_nomem
+                wire unused = &{1'b0, frc_cell[k*CWB +: CWB], frc_p[k*LWB +: LWB], 1'b0};
+                assign frc_data[k*SB +: SB] = {SB{1'b0}};
             end
-        end else begin : g_noforce
-            wire unused = &{1'b0, bus_wr, bus_words, frc_cell, frc_p, 1'b0};
-            assign frc_data = {P*SB{1'b0}};
+        end
+        if (HAS_INPUT == 0) begin : g_noforce
+            wire unused = &{1'b0, bus_wr, bus_words, 1'b0};
         end
     endgenerate
 
@@ -217,21 +221,19 @@ module cnn_chip (
                      .KIND(KIND),
                      .RMODE(RMODE), .OMODE(OMODE), .AMODE(AMODE), .BND_R(BND_R), .BND_C(BND_C),
                      .SV(SV), .HAS_FIXED(HAS_FIXED), .HAS_NBR(HAS_NBR), .HAS_BIAS(HAS_BIAS),
-                     .HAS_INPUT(HAS_INPUT), .TMAX(TMAX), .HW(HW), .OW(OW), .TAPS_FILE(TAPS_FILE),
+                     .HAS_INPUT(HAS_INPUT), .TMAX(TMAX), .HW(HW), .TAW(TAW), .TAPS_FILE(TAPS_FILE),
                      .NTAPS_FILE(NTAPS_FILE)) u_pe (
                 .clk(clk), .rst(rst), .init_done(pe_init[k]), .bank(bank), .step_no(step_no), .enter_comp(enter_comp),
                 .in_comp(in_comp), .comp_done(pe_done[k]), .in_halo(in_halo), .halo_base(halo_base),
                 .tx_data(tx[k*HW*SB +: HW*SB]), .rx_left(tx[KL*HW*SB +: HW*SB]),
                 .rx_right(tx[KR*HW*SB +: HW*SB]),
-                .tm_sel(ln_sel[k*G*2 +: G*2]), .tm_cell(ln_cell[k*G*CWB +: G*CWB]),
-                .tm_p(ln_p[k*G*LWB +: G*LWB]), .tm_off(ln_off[k*G*OW +: G*OW]),
-                .tm_data(ln_data[k*G*CB +: G*CB]),
+                .tm_addr(ln_addr[k*TAW +: TAW]), .tm_data(ln_data[k*G*CB +: G*CB]),
                 .bias_cell(b_cell[k*CWB +: CWB]), .bias_p(b_p[k*LWB +: LWB]), .bias_data(b_data[k*AB +: AB]),
                 .fix_cell(f_cell[k*CWB +: CWB]), .fix_data(f_data[k]),
                 .nb_cell(nb_cell[k*G*CWB +: G*CWB]), .nb_slot(nb_slot[k*G*4 +: G*4]),
                 .nb_present(nb_present[k*G +: G]),
                 .frc_cell(frc_cell[k*CWB +: CWB]), .frc_p(frc_p[k*LWB +: LWB]), .frc_data(frc_data[k*SB +: SB]),
-                .ld_en(ld_en && ld_in), .ld_r(ld_r), .ld_cl(ldc[CLWB-1:0]), .ld_p(ld_p), .ld_u(ld_u), .ld_w(ld_w),
+                .ld_en(ld_en && ld_in), .ld_b(ld_b), .ld_r(ld_r), .ld_cl(ldc[CLWB-1:0]), .ld_p(ld_p), .ld_u(ld_u), .ld_w(ld_w),
                 .dbg_r(dbg_r), .dbg_cl(dbc[CLWB-1:0]), .dbg_p(dbg_p),
                 .dbg_u(pe_dbg_u[k*SB +: SB]), .dbg_w(pe_dbg_w[k*VB +: VB]), .ev_count(ev[k*32 +: 32]));
         end

@@ -6,14 +6,22 @@
 // (registers), G = min(K, W) when they stream from template memory (W words per cycle), i.e.
 // c_p = ceil(T_p / G) issue cycles per (cell, layer). Fixed cells are not in the live list and
 // cost no cycle. Pipeline (D stages), stage names as prefixes:
-//   1 issue  -- tap descriptors, template words and state operands are read
-//   2 s2_    -- K multipliers; each product is aligned (sh_u or sh_w) in 64 bits
+//   1 issue  -- tap descriptors are decoded and the addresses of the template words and state
+//               operands go to the memories (synchronous read ports: the words arrive in stage 2)
+//   2 s2_    -- operand select, K multipliers; each product is aligned (sh_u or sh_w) in 64 bits
 //   3..2+A   lv_  -- adder tree, A = ceil(log2 K) levels
 //   3+A      accumulate (64-bit guard accumulator, + bias on the first group) -> ra_
 //   4+A      round / saturate (cnn_update) -> z_[0]
 //   5+A..D   z_[1..NPAD] delay, z_[NPAD] is the write-back stage
 // The state lives in two banks (read `bank`, write ~bank); neighbour columns of the adjacent PEs
 // arrive in the halo buffers during HALO. After its last write-back the PE raises comp_done.
+//
+// Memories (docs/rtl.md, "Memories"): every large memory has one write port and synchronous read
+// ports, so a synthesizer maps it to block RAM. The u memory (both banks) is replicated once per
+// read port: one copy per lane (R = max(G, HW) copies; the first HW also feed the halo sender
+// when the lanes are idle) plus the "own" copy (the cell's own u, and the debug port when idle);
+// the w memory has the own port only. Every copy takes the same writes (host load, write-back).
+// The cell's own u and w ride down the pipeline to the round stage instead of being read again.
 `default_nettype none
 
 module cnn_pe (
@@ -30,10 +38,7 @@ module cnn_pe (
     tx_data,
     rx_left,
     rx_right,
-    tm_sel,
-    tm_cell,
-    tm_p,
-    tm_off,
+    tm_addr,
     tm_data,
     bias_cell,
     bias_p,
@@ -47,6 +52,7 @@ module cnn_pe (
     frc_p,
     frc_data,
     ld_en,
+    ld_b,
     ld_r,
     ld_cl,
     ld_p,
@@ -92,7 +98,7 @@ module cnn_pe (
     parameter integer HAS_INPUT = 1;
     parameter integer TMAX = 14;  // taps per layer, padded
     parameter integer HW = 1;  // halo words per cycle
-    parameter integer OW = 9;  // coef offset bits
+    parameter integer TAW = 8;  // lane template-ROM address bits (cnn_tmem)
     parameter TAPS_FILE = "taps.hex";
     parameter NTAPS_FILE = "ntaps.hex";
 
@@ -128,6 +134,10 @@ module cnn_pe (
     localparam integer EUB = (EF != 0) ? cnn_max(D_W, 1) + 1 : 1;
     localparam integer EMEM = (EF != 0) ? L * ROWS * SW : 1;
     localparam integer ZW = CTW + SB + VB + 2 + EWB + EUB;
+    localparam integer NG = (TMAX + G - 1) / G;  // issue groups per layer, at most
+    localparam integer TCL = (SV != 0 || HAS_INPUT != 0) ? 1 : 0;  // lane ROMs hold every cell
+    localparam integer NRU = cnn_max(G, HW);    // u copies read by the lanes and the halo sender
+    localparam integer MAW = cnn_abits(MEM);
 
     input wire clk;
     input wire rst;
@@ -142,23 +152,21 @@ module cnn_pe (
     output wire [HW*SB-1:0] tx_data;
     input wire [HW*SB-1:0] rx_left;
     input wire [HW*SB-1:0] rx_right;
-    output wire [G*2-1:0] tm_sel;           // 0 coef, 1 self_coef, 2 input_coef
-    output wire [G*CWB-1:0] tm_cell;
-    output wire [G*LWB-1:0] tm_p;
-    output wire [G*OW-1:0] tm_off;
-    input wire [G*CB-1:0] tm_data;
+    output wire [TAW-1:0] tm_addr;          // lane ROM word (local cell * L + layer) * NG + group
+    input wire [G*CB-1:0] tm_data;          // the G lanes' words of the last cycle's tm_addr
     output wire [CWB-1:0] bias_cell;
     output wire [LWB-1:0] bias_p;
     input wire [AB-1:0] bias_data;
     output wire [CWB-1:0] fix_cell;
-    input wire fix_data;
+    input wire fix_data;                    // of the last cycle's fix_cell
     output wire [G*CWB-1:0] nb_cell;
     output wire [G*4-1:0] nb_slot;
-    input wire [G-1:0] nb_present;
+    input wire [G-1:0] nb_present;          // of the last cycle's nb_cell / nb_slot
     output wire [CWB-1:0] frc_cell;
     output wire [LWB-1:0] frc_p;
-    input wire [SB-1:0] frc_data;
+    input wire [SB-1:0] frc_data;           // of the last cycle's frc_cell / frc_p
     input wire ld_en;
+    input wire ld_b;                        // the bank ld_u / ld_w go to
     input wire [RWB-1:0] ld_r;
     input wire [CLWB-1:0] ld_cl;
     input wire [LWB-1:0] ld_p;
@@ -167,11 +175,11 @@ module cnn_pe (
     input wire [RWB-1:0] dbg_r;
     input wire [CLWB-1:0] dbg_cl;
     input wire [LWB-1:0] dbg_p;
-    output wire [SB-1:0] dbg_u;
+    output wire [SB-1:0] dbg_u;             // of the last cycle's dbg_* (read when idle)
     output wire [VB-1:0] dbg_w;
     output wire [31:0] ev_count;
 
-    // ------------------------------------------------------------------ program ROMs, state
+        // ------------------------------------------------------------------ program ROMs, registers
     reg [31:0] taps [0:NTAP-1];                 // {off[31:12], s[11:8], q[7:2], type[1:0]}
     reg [15:0] ntaps [0:L-1];                   // T_p
     initial begin
@@ -179,10 +187,6 @@ module cnn_pe (
         $readmemh(NTAPS_FILE, ntaps);
     end
 
-    reg signed [SB-1:0] um [0:MEM-1];           // u (or x): [bank][layer][row][local column]
-    reg signed [VB-1:0] wm [0:MEM-1];           // w
-    reg signed [EWB-1:0] ewm [0:EMEM-1];        // error-feedback remainders [layer][row][local column]
-    reg signed [EUB-1:0] eum [0:EMEM-1];
     reg signed [SB-1:0] hl [0:HALO-1];          // left neighbour's right column [layer][row]
     reg signed [SB-1:0] hr [0:HALO-1];          // right neighbour's left column
     reg signed [CB-1:0] creg [0:NTAP-1];        // space-invariant coefficient registers
@@ -222,11 +226,14 @@ module cnn_pe (
     endfunction
 
     // ------------------------------------------------------------------ initialisation
-    // after reset: build the live list from the fixed mask (one stripe cell per cycle) and, for
-    // space-invariant programs, load the coefficient registers from cell 0 (one tap per cycle)
-    reg [RWB-1:0] ini_r;
-    reg [CLWB-1:0] ini_cl;
-    reg [31:0] ini_tap;
+    // after reset: build the live list from the fixed mask (one stripe cell per cycle; the mask
+    // word arrives a cycle after its address) and, for space-invariant programs, load the
+    // coefficient registers from the lane ROMs' first cell (G taps per cycle)
+    reg [RWB-1:0] ini_r, ini_r_d;
+    reg [CLWB-1:0] ini_cl, ini_cl_d;
+    reg ini_run, ini_v_d, ini_last_d;
+    reg [31:0] ini_g, ini_g_d;                  // layer * NG + group of the register load
+    reg ini_tv_d;
     reg ini_live_done, ini_tap_done;
     assign init_done = ini_live_done & ini_tap_done;
     wire [31:0] ini_r32 = {{(32-RWB){1'b0}}, ini_r};
@@ -234,43 +241,75 @@ module cnn_pe (
     wire [31:0] fix_cell32 = cellno(ini_r32, ini_cl32);
     assign fix_cell = fix_cell32[CWB-1:0];
     wire is_fixed = (HAS_FIXED != 0) && fix_data;
+    wire ini_last = (ini_cl32 == SW - 1) && (ini_r32 == ROWS - 1);
 
     always @(posedge clk) begin
         if (rst) begin
             ini_r <= {RWB{1'b0}};
             ini_cl <= {CLWB{1'b0}};
+            ini_run <= 1'b1;
+            ini_v_d <= 1'b0;
+            ini_last_d <= 1'b0;
             nlive <= {LVW{1'b0}};
             ini_live_done <= 1'b0;
-        end else if (!ini_live_done) begin
-            if (!is_fixed) begin
-                live[nlive[LIW-1:0]] <= {ini_r, ini_cl};
-                nlive <= nlive + 1'b1;
+        end else begin
+            ini_v_d <= ini_run;
+            ini_last_d <= ini_run && ini_last;
+            ini_r_d <= ini_r;
+            ini_cl_d <= ini_cl;
+            if (ini_run) begin
+                if (ini_cl32 == SW - 1) begin
+                    ini_cl <= {CLWB{1'b0}};
+                    ini_r <= ini_r + 1'b1;
+                end else begin
+                    ini_cl <= ini_cl + 1'b1;
+                end
+                if (ini_last)
+                    ini_run <= 1'b0;
             end
-            if (ini_cl32 == SW - 1) begin
-                ini_cl <= {CLWB{1'b0}};
-                ini_r <= ini_r + 1'b1;
-                if (ini_r32 == ROWS - 1)
+            if (ini_v_d) begin
+                if (!is_fixed) begin
+                    live[nlive[LIW-1:0]] <= {ini_r_d, ini_cl_d};
+                    nlive <= nlive + 1'b1;
+                end
+                if (ini_last_d)
                     ini_live_done <= 1'b1;
-            end else begin
-                ini_cl <= ini_cl + 1'b1;
             end
         end
     end
 
-    wire [31:0] ini_ent = taps[ini_tap];
-    wire ini_is_coef = (ini_ent[1:0] == 2'd1) || (ini_ent[1:0] == 2'd3);
-    always @(posedge clk) begin
-        if (rst) begin
-            ini_tap <= 32'd0;
-            ini_tap_done <= (SV != 0);          // streamed coefficients need no registers
-        end else if (!ini_tap_done) begin
-            creg[ini_tap] <= ini_is_coef ? tm_data[CB-1:0] : {CB{1'b0}};
-            ini_tap <= ini_tap + 32'd1;
-            if (ini_tap == NTAP - 1)
-                ini_tap_done <= 1'b1;
+    reg [31:0] ini_ti [0:G-1];                  // coefficient register of lane g's word
+    reg ini_ok [0:G-1];                         // the word is a tap of the list (not past it)
+    reg ini_cf [0:G-1];                         // ... and a coefficient (self or template tap)
+    reg [31:0] ini_ent;
+    integer gi;
+    always @* begin
+        for (gi = 0; gi < G; gi = gi + 1) begin
+            ini_ok[gi] = (ini_g_d % NG) * G + gi < TMAX;
+            ini_ti[gi] = ini_ok[gi] ? (ini_g_d / NG) * TMAX + (ini_g_d % NG) * G + gi : 32'd0;
+            ini_ent = taps[ini_ti[gi]];
+            ini_cf[gi] = (ini_ent[1:0] == 2'd1) || (ini_ent[1:0] == 2'd3);
         end
     end
-    wire [31:0] ini_p32 = ini_tap / TMAX;
+    always @(posedge clk) begin
+        if (rst) begin
+            ini_g <= 32'd0;
+            ini_tv_d <= 1'b0;
+            ini_tap_done <= (SV != 0);          // streamed coefficients need no registers
+        end else if (!ini_tap_done) begin
+            ini_tv_d <= (ini_g < L * NG);
+            ini_g_d <= ini_g;
+            if (ini_g < L * NG)
+                ini_g <= ini_g + 32'd1;
+            if (ini_tv_d) begin
+                for (gi = 0; gi < G; gi = gi + 1)
+                    if (ini_ok[gi])
+                        creg[ini_ti[gi]] <= ini_cf[gi] ? tm_data[gi*CB +: CB] : {CB{1'b0}};
+                if (ini_g_d == L * NG - 1)
+                    ini_tap_done <= 1'b1;
+            end
+        end
+    end
 
     // ------------------------------------------------------------------ stage 1: issue
     reg [LVW-1:0] li;                           // live-list position
@@ -291,119 +330,92 @@ module cnn_pe (
     wire last_grp = (ij32 == ncyc - 1);
     wire last_pe = issuing && last_grp && (ip32 == L - 1)
                    && ({{(32-LVW){1'b0}}, li} + 1 == {{(32-LVW){1'b0}}, nlive});
+    wire bk = bank;
 
-    // lane g of this cycle issues tap ij * G + g of layer ip
+    // lane ROM word of this issue: (local cell * L + layer) * NG + group (lane g holds the
+    // group's tap g); during initialisation the register-load sweep of the first cell
+    wire [31:0] tm_a32 = init_done ? (((TCL != 0) ? cur_r * SW + cur_cl : 0) * L + ip32) * NG + ij32 : ini_g;
+    assign tm_addr = tm_a32[TAW-1:0];
+    assign nb_cell = {G{cur_cell[CWB-1:0]}};
+    assign frc_cell = cur_cell[CWB-1:0];
+    assign frc_p = ip;
+
+    // lane g of this cycle issues tap ij * G + g of layer ip: decode, neighbour, operand address
     reg [31:0] ln_ti [0:G-1];                   // tap-list index (ROM / coefficient register)
     reg [31:0] ln_ent [0:G-1];
     reg [1:0] ln_typ [0:G-1];                   // 0 none, 1 self, 2 input, 3 template tap
-    reg [G*2-1:0] tm_sel_r;
-    reg [G*OW-1:0] tm_off_r;
+    reg [1:0] ln_loc [0:G-1];                   // 0 own stripe, 1 left halo, 2 right halo
+    reg ln_prs [0:G-1];                         // the neighbour exists (boundary rules)
+    reg signed [SB-1:0] ln_hv [0:G-1];          // its halo word (loc 1, 2)
+    reg signed [CB-1:0] ln_cr [0:G-1];          // its coefficient register (space-invariant)
     reg [G*4-1:0] nb_slot_r;
-    integer g, tidx, ti;
+    reg [(NRU+1)*MAW-1:0] ra;                   // read address of each u copy (NRU: own copy)
+    wire [31:0] dbg_p32 = {{(32-LWB){1'b0}}, dbg_p};
+    wire [31:0] dbg_r32 = {{(32-RWB){1'b0}}, dbg_r};
+    wire [31:0] dbg_cl32 = {{(32-CLWB){1'b0}}, dbg_cl};
+    reg [31:0] a32;
+    integer g, tidx, ti, q, sl, rr, cc, hw_i, hw_c, hb;
     always @* begin
-        tm_sel_r = {G*2{1'b0}};
-        tm_off_r = {G*OW{1'b0}};
         nb_slot_r = {G*4{1'b0}};
+        ra = {(NRU+1)*MAW{1'b0}};
+        hw_i = 0;
+        hw_c = 0;
+        a32 = 32'd0;
         for (g = 0; g < G; g = g + 1) begin
             tidx = ij32 * G + g;
             ti = ip32 * TMAX + tidx;
             ln_ti[g] = (ti < NTAP) ? ti : 0;
             ln_ent[g] = taps[ln_ti[g]];
             ln_typ[g] = (issuing && tidx < nt) ? ln_ent[g][1:0] : 2'd0;
-            tm_sel_r[g*2 +: 2] = (ln_typ[g] == 2'd1) ? 2'd1 : ((ln_typ[g] == 2'd2) ? 2'd2 : 2'd0);
-            tm_off_r[g*OW +: OW] = ln_ent[g][12 +: OW];
             nb_slot_r[g*4 +: 4] = ln_ent[g][11:8];
-        end
-        if (!init_done) begin                   // lane 0 loads the coefficient registers
-            tm_sel_r[1:0] = (ini_ent[1:0] == 2'd1) ? 2'd1 : 2'd0;
-            tm_off_r[OW-1:0] = ini_ent[12 +: OW];
-        end
-    end
-    wire [31:0] tm_cell32 = init_done ? cur_cell : 32'd0;
-    wire [LWB-1:0] tm_p1 = init_done ? ip : ini_p32[LWB-1:0];
-    assign tm_sel = tm_sel_r;
-    assign tm_off = tm_off_r;
-    assign tm_cell = {G{tm_cell32[CWB-1:0]}};
-    assign tm_p = {G{tm_p1}};
-    assign nb_cell = {G{cur_cell[CWB-1:0]}};
-    assign nb_slot = nb_slot_r;
-    assign frc_cell = cur_cell[CWB-1:0];
-    assign frc_p = ip;
-
-    // operands: template taps read u_q (x_q -> y) of the neighbour under the boundary rules
-    reg signed [CB-1:0] ln_coef [0:K-1];
-    reg signed [63:0] ln_op [0:K-1];
-    reg ln_shw [0:K-1];
-    integer h1, q, sl, rr, cc, loc;
-    reg present;
-    reg signed [63:0] opv;
-    reg signed [63:0] own_u, own_w, frc;
-    localparam signed [63:0] ONE = 64'sd1 <<< SF;
-    always @* begin
-        own_u = sx_s(um[maddr(bank ? 1 : 0, ip32, cur_r, cur_cl)]);
-        own_w = sx_v(wm[maddr(bank ? 1 : 0, ip32, cur_r, cur_cl)]);
-        frc = (HAS_INPUT != 0) ? sx_s(frc_data) : 64'sd0;
-        for (h1 = 0; h1 < K; h1 = h1 + 1) begin
-            ln_coef[h1] = {CB{1'b0}};
-            ln_op[h1] = 64'sd0;
-            ln_shw[h1] = 1'b0;
-        end
-        for (h1 = 0; h1 < G; h1 = h1 + 1) begin
-            q = {26'd0, ln_ent[h1][7:2]};
-            sl = {28'd0, ln_ent[h1][11:8]};
+            q = {26'd0, ln_ent[g][7:2]};
+            sl = {28'd0, ln_ent[g][11:8]};
             rr = cur_r + sl / 3 - 1;
             cc = cur_c + sl % 3 - 1;
-            present = 1'b1;
+            ln_prs[g] = 1'b1;
             if (rr < 0) begin
-                if (BND_R == 1) rr = ROWS - 1; else if (BND_R == 2) rr = 0; else present = 1'b0;
+                if (BND_R == 1) rr = ROWS - 1; else if (BND_R == 2) rr = 0; else ln_prs[g] = 1'b0;
             end else if (rr >= ROWS) begin
-                if (BND_R == 1) rr = 0; else if (BND_R == 2) rr = ROWS - 1; else present = 1'b0;
+                if (BND_R == 1) rr = 0; else if (BND_R == 2) rr = ROWS - 1; else ln_prs[g] = 1'b0;
             end
             if (cc < 0) begin
-                if (BND_C == 1) cc = COLS - 1; else if (BND_C == 2) cc = 0; else present = 1'b0;
+                if (BND_C == 1) cc = COLS - 1; else if (BND_C == 2) cc = 0; else ln_prs[g] = 1'b0;
             end else if (cc >= COLS) begin
-                if (BND_C == 1) cc = 0; else if (BND_C == 2) cc = COLS - 1; else present = 1'b0;
+                if (BND_C == 1) cc = 0; else if (BND_C == 2) cc = COLS - 1; else ln_prs[g] = 1'b0;
             end
-            if (HAS_NBR != 0 && !nb_present[h1])
-                present = 1'b0;
-            if (!present) begin
+            if (!ln_prs[g]) begin
                 rr = 0;
                 cc = C0;
             end
             if (PES == 1 || (cc >= C0 && cc < C1))
-                loc = 0;                        // own stripe
+                ln_loc[g] = 2'd0;
             else if (cc == (C0 + COLS - 1) % COLS)
-                loc = 1;                        // left halo
+                ln_loc[g] = 2'd1;
             else
-                loc = 2;                        // right halo
-            if (loc == 0)
-                opv = sx_s(um[maddr(bank ? 1 : 0, q, rr, cc - C0)]);
-            else if (loc == 1)
-                opv = sx_s(hl[q * ROWS + rr]);
-            else
-                opv = sx_s(hr[q * ROWS + rr]);
-            if (KIND == 2)                      // Chua-Yang output y = clip(x, -1, 1)
-                opv = (opv > ONE) ? ONE : ((opv < -ONE) ? -ONE : opv);
-            if (!present)
-                opv = 64'sd0;
-            case (ln_typ[h1])
-                2'd1: begin                     // self tap: d_i w (2nd order) / c_self x
-                    ln_coef[h1] = (SV != 0) ? tm_data[h1*CB +: CB] : creg[ln_ti[h1]];
-                    ln_op[h1] = (SECOND != 0) ? own_w : own_u;
-                    ln_shw[h1] = (SECOND != 0);
-                end
-                2'd2: begin                     // input tap: b_i F
-                    ln_coef[h1] = tm_data[h1*CB +: CB];
-                    ln_op[h1] = frc;
-                end
-                2'd3: begin                     // template tap c[p,q,i,s] u_q[nbr(i,s)]
-                    ln_coef[h1] = (SV != 0) ? tm_data[h1*CB +: CB] : creg[ln_ti[h1]];
-                    ln_op[h1] = opv;
-                end
-                default: ;
-            endcase
+                ln_loc[g] = 2'd2;
+            ln_hv[g] = (ln_loc[g] == 2'd1) ? hl[q * ROWS + rr] : hr[q * ROWS + rr];
+            ln_cr[g] = creg[ln_ti[g]];
+            if (issuing && ln_loc[g] == 2'd0) begin
+                a32 = maddr(bk ? 1 : 0, q, rr, cc - C0);
+                ra[g*MAW +: MAW] = a32[MAW-1:0];
+            end
         end
+        // idle lanes: the halo sender's words of the next cycle (HALO starts at word 0)
+        hb = in_halo ? halo_base + HW : 0;
+        for (g = 0; g < NRU; g = g + 1) begin
+            if (g < HW && !(issuing && g < G)) begin
+                hw_i = hb + g;
+                hw_c = (hw_i < HALO) ? 0 : SW - 1;
+                hw_i = (hw_i < HALO) ? hw_i : ((hw_i < 2 * HALO) ? hw_i - HALO : 0);
+                a32 = maddr(bk ? 1 : 0, hw_i / ROWS, hw_i % ROWS, hw_c);
+                ra[g*MAW +: MAW] = a32[MAW-1:0];
+            end
+        end
+        a32 = issuing ? maddr(bk ? 1 : 0, ip32, cur_r, cur_cl) : maddr(bk ? 1 : 0, dbg_p32, dbg_r32, dbg_cl32);
+        ra[NRU*MAW +: MAW] = a32[MAW-1:0];
     end
+    wire [MAW-1:0] ra_w = ra[NRU*MAW +: MAW];
+    assign nb_slot = nb_slot_r;
 
     always @(posedge clk) begin
         if (rst || enter_comp) begin
@@ -425,46 +437,132 @@ module cnn_pe (
         end
     end
 
-    // ------------------------------------------------------------------ stage 2: multiply
+    // ------------------------------------------------------------------ state memories
+    // one write port shared by every copy: the host load (bank ld_b), else the write-back (~bank)
+    wire [31:0] ld_p32 = {{(32-LWB){1'b0}}, ld_p};
+    wire [31:0] ld_r32 = {{(32-RWB){1'b0}}, ld_r};
+    wire [31:0] ld_cl32 = {{(32-CLWB){1'b0}}, ld_cl};
+    wire wb_v;
+    wire [31:0] wb_p, wb_r, wb_cl;
+    wire [SB-1:0] wb_u;
+    wire [VB-1:0] wb_w;
+    wire st_we = ld_en || wb_v;
+    wire [31:0] st_wa32 = ld_en ? maddr(ld_b ? 1 : 0, ld_p32, ld_r32, ld_cl32) : maddr(bk ? 0 : 1, wb_p, wb_r, wb_cl);
+    wire [MAW-1:0] st_wa = st_wa32[MAW-1:0];
+    wire [SB-1:0] st_wu = ld_en ? ld_u : wb_u;
+    wire [VB-1:0] st_ww = ld_en ? ld_w : wb_w;
+    wire [(NRU+1)*SB-1:0] urd;                  // each u copy's read word (of the last cycle)
+    genvar gr;
+    generate
+        for (gr = 0; gr <= NRU; gr = gr + 1) begin : g_ucopy
+            reg [SB-1:0] m [0:MEM-1];
+            reg [SB-1:0] rd;
+            always @(posedge clk) begin
+                if (st_we)
+                    m[st_wa] <= st_wu;
+                rd <= m[ra[gr*MAW +: MAW]];
+            end
+            assign urd[gr*SB +: SB] = rd;
+        end
+    endgenerate
+    reg [VB-1:0] wmem [0:MEM-1];
+    reg [VB-1:0] wrd;
+    always @(posedge clk) begin
+        if (st_we)
+            wmem[st_wa] <= st_ww;
+        wrd <= wmem[ra_w];
+    end
+
+    // ------------------------------------------------------------------ stage 2: operands, multiply
     // control word carried down the pipeline: {valid, first, last, pe-done, layer, row, col};
     // an empty PE (no live cell) injects its pe-done mark here as COMPUTE starts
     reg [CTW-1:0] s2_ctl;
-    reg signed [CB-1:0] s2_coef [0:K-1];
-    reg signed [OPW-1:0] s2_op [0:K-1];
-    reg s2_shw [0:K-1];
+    reg [1:0] s2_typ [0:G-1];
+    reg [1:0] s2_loc [0:G-1];
+    reg s2_prs [0:G-1];
+    reg signed [SB-1:0] s2_hv [0:G-1];
+    reg signed [CB-1:0] s2_cr [0:G-1];
     integer k2;
     always @(posedge clk) begin
         s2_ctl <= {issuing && !rst, ij == 16'd0, last_grp, last_pe || (enter_comp && nlive == {LVW{1'b0}}),
                    ip, cur_rw, cur_clw};
-        for (k2 = 0; k2 < K; k2 = k2 + 1) begin
-            s2_coef[k2] <= ln_coef[k2];
-            s2_op[k2] <= ln_op[k2][OPW-1:0];
-            s2_shw[k2] <= ln_shw[k2];
+        for (k2 = 0; k2 < G; k2 = k2 + 1) begin
+            s2_typ[k2] <= ln_typ[k2];
+            s2_loc[k2] <= ln_loc[k2];
+            s2_prs[k2] <= ln_prs[k2];
+            s2_hv[k2] <= ln_hv[k2];
+            s2_cr[k2] <= ln_cr[k2];
         end
     end
 
-    // K exact CB x OPW-bit products, aligned to the accumulator binary point in 64 bits
+    // operands: template taps read u_q (x_q -> y) of the neighbour under the boundary rules
+    localparam signed [63:0] ONE = 64'sd1 <<< SF;
+    wire signed [63:0] own_u = sx_s(urd[NRU*SB +: SB]);
+    wire signed [63:0] own_w = sx_v(wrd);
+    wire signed [63:0] frc = (HAS_INPUT != 0) ? sx_s(frc_data) : 64'sd0;
+    reg signed [CB-1:0] s2_coef [0:K-1];
+    reg signed [63:0] s2_op [0:K-1];
+    reg s2_shw [0:K-1];
+    reg signed [63:0] opv;
     reg signed [63:0] prod [0:K-1];
     reg [CB+OPW-1:0] pn;
-    integer k3;
+    reg [OPW-1:0] opn;
+    integer h1;
     always @* begin
-        for (k3 = 0; k3 < K; k3 = k3 + 1) begin
-            pn = {{OPW{s2_coef[k3][CB-1]}}, s2_coef[k3]} * {{CB{s2_op[k3][OPW-1]}}, s2_op[k3]};
-            prod[k3] = {{(64-CB-OPW){pn[CB+OPW-1]}}, pn};
-            prod[k3] = s2_shw[k3] ? (prod[k3] <<< SH_W) : (prod[k3] <<< SH_U);
+        for (h1 = 0; h1 < K; h1 = h1 + 1) begin
+            s2_coef[h1] = {CB{1'b0}};
+            s2_op[h1] = 64'sd0;
+            s2_shw[h1] = 1'b0;
+        end
+        for (h1 = 0; h1 < G; h1 = h1 + 1) begin
+            opv = (s2_loc[h1] == 2'd0) ? sx_s(urd[h1*SB +: SB]) : sx_s(s2_hv[h1]);
+            if (KIND == 2)                      // Chua-Yang output y = clip(x, -1, 1)
+                opv = (opv > ONE) ? ONE : ((opv < -ONE) ? -ONE : opv);
+            if (!s2_prs[h1] || (HAS_NBR != 0 && !nb_present[h1]))
+                opv = 64'sd0;
+            case (s2_typ[h1])
+                2'd1: begin                     // self tap: d_i w (2nd order) / c_self x
+                    s2_coef[h1] = (SV != 0) ? tm_data[h1*CB +: CB] : s2_cr[h1];
+                    s2_op[h1] = (SECOND != 0) ? own_w : own_u;
+                    s2_shw[h1] = (SECOND != 0);
+                end
+                2'd2: begin                     // input tap: b_i F
+                    s2_coef[h1] = tm_data[h1*CB +: CB];
+                    s2_op[h1] = frc;
+                end
+                2'd3: begin                     // template tap c[p,q,i,s] u_q[nbr(i,s)]
+                    s2_coef[h1] = (SV != 0) ? tm_data[h1*CB +: CB] : s2_cr[h1];
+                    s2_op[h1] = opv;
+                end
+                default: ;
+            endcase
+        end
+        // K exact CB x OPW-bit products, aligned to the accumulator binary point in 64 bits
+        for (h1 = 0; h1 < K; h1 = h1 + 1) begin
+            opn = s2_op[h1][OPW-1:0];
+            pn = {{OPW{s2_coef[h1][CB-1]}}, s2_coef[h1]} * {{CB{opn[OPW-1]}}, opn};
+            prod[h1] = {{(64-CB-OPW){pn[CB+OPW-1]}}, pn};
+            prod[h1] = s2_shw[h1] ? (prod[h1] <<< SH_W) : (prod[h1] <<< SH_U);
         end
     end
 
     // ------------------------------------------------------------------ stages 3..2+A: adder tree
+    // (the cell's own u and w ride along for the round stage)
     reg [CTW-1:0] lv_ctl [0:A];
     reg signed [63:0] lv [0:A][0:K-1];
+    reg [SB-1:0] lv_uo [0:A];
+    reg [VB-1:0] lv_wo [0:A];
     integer lvl, k4;
     always @(posedge clk) begin
         lv_ctl[0] <= rst ? {CTW{1'b0}} : s2_ctl;
+        lv_uo[0] <= urd[NRU*SB +: SB];
+        lv_wo[0] <= wrd;
         for (k4 = 0; k4 < K; k4 = k4 + 1)
             lv[0][k4] <= prod[k4];
         for (lvl = 1; lvl <= A; lvl = lvl + 1) begin
             lv_ctl[lvl] <= rst ? {CTW{1'b0}} : lv_ctl[lvl-1];
+            lv_uo[lvl] <= lv_uo[lvl-1];
+            lv_wo[lvl] <= lv_wo[lvl-1];
             for (k4 = 0; k4 < K; k4 = k4 + 1)
                 lv[lvl][k4] <= ((2 * k4 < K) ? lv[lvl-1][2 * k4] : 64'sd0)
                              + ((2 * k4 + 1 < K) ? lv[lvl-1][2 * k4 + 1] : 64'sd0);
@@ -472,35 +570,68 @@ module cnn_pe (
     end
 
     // ------------------------------------------------------------------ stage 3+A: accumulate
+    // the bias word is addressed a stage earlier (its memory has a synchronous read port)
+    wire [CTW-1:0] b_ctl;
+    generate
+        if (A > 0) begin : g_bias_pre
+            assign b_ctl = lv_ctl[A-1];
+        end else begin : g_bias_pre0
+            assign b_ctl = s2_ctl;
+        end
+    endgenerate
+    wire [31:0] b_p32 = {{(32-LWB){1'b0}}, b_ctl[RWB+CLWB +: LWB]};
+    wire [31:0] b_cell32 = cellno({{(32-RWB){1'b0}}, b_ctl[CLWB +: RWB]}, {{(32-CLWB){1'b0}}, b_ctl[0 +: CLWB]});
+    assign bias_cell = b_cell32[CWB-1:0];
+    assign bias_p = b_p32[LWB-1:0];
     wire [CTW-1:0] a_ctl = lv_ctl[A];
     wire a_v = a_ctl[CTW-1];
     wire a_f = a_ctl[CTW-2];
     wire a_l = a_ctl[CTW-3];
     wire [31:0] a_p = {{(32-LWB){1'b0}}, a_ctl[RWB+CLWB +: LWB]};
-    wire [31:0] a_cell = cellno({{(32-RWB){1'b0}}, a_ctl[CLWB +: RWB]}, {{(32-CLWB){1'b0}}, a_ctl[0 +: CLWB]});
-    assign bias_cell = a_cell[CWB-1:0];
-    assign bias_p = a_p[LWB-1:0];
+    wire [31:0] a_r = {{(32-RWB){1'b0}}, a_ctl[CLWB +: RWB]};
+    wire [31:0] a_cl = {{(32-CLWB){1'b0}}, a_ctl[0 +: CLWB]};
     wire signed [63:0] bias_al = (HAS_BIAS != 0) ? ({{(64-AB){bias_data[AB-1]}}, bias_data} <<< SH_U) : 64'sd0;
     reg signed [63:0] acc;
     wire signed [63:0] acc_n = (a_f ? bias_al : acc) + lv[A][0];
     reg [CTW-1:0] ra_ctl;
     reg signed [63:0] ra_acc;
+    reg [SB-1:0] ra_uo;
+    reg [VB-1:0] ra_wo;
     always @(posedge clk) begin
         if (a_v)
             acc <= acc_n;
         ra_ctl <= {a_v && a_l && !rst, a_ctl[CTW-2:0]};
         ra_acc <= acc_n;
+        ra_uo <= lv_uo[A];
+        ra_wo <= lv_wo[A];
+    end
+
+    // error-feedback remainders: read (addressed by the accumulate stage) for the round stage,
+    // written back with the state; a host load clears its cell's words
+    wire [31:0] a_ea = (EF != 0) ? (a_p * ROWS + a_r) * SW + a_cl : 32'd0;
+    wire [SB+VB+2+CTW-1:0] wb_all;
+    wire [EWB-1:0] wb_ew;
+    wire [EUB-1:0] wb_eu;
+    wire [31:0] wb_ea = (EF != 0) ? (wb_p * ROWS + wb_r) * SW + wb_cl : 32'd0;
+    wire [31:0] e_wa = ld_en ? (ld_p32 * ROWS + ld_r32) * SW + ld_cl32 : wb_ea;
+    wire e_we = (EF != 0) && (ld_en || wb_v);
+    reg signed [EWB-1:0] ewm [0:EMEM-1];        // [layer][row][local column]
+    reg signed [EUB-1:0] eum [0:EMEM-1];
+    reg signed [EWB-1:0] ew_old;
+    reg signed [EUB-1:0] eu_old;
+    always @(posedge clk) begin
+        if (e_we) begin
+            ewm[e_wa] <= ld_en ? {EWB{1'b0}} : wb_ew;
+            eum[e_wa] <= ld_en ? {EUB{1'b0}} : wb_eu;
+        end
+        ew_old <= ewm[a_ea];
+        eu_old <= eum[a_ea];
     end
 
     // ------------------------------------------------------------------ stage 4+A: round / saturate
     wire [31:0] r_p = {{(32-LWB){1'b0}}, ra_ctl[RWB+CLWB +: LWB]};
     wire [31:0] r_r = {{(32-RWB){1'b0}}, ra_ctl[CLWB +: RWB]};
     wire [31:0] r_cl = {{(32-CLWB){1'b0}}, ra_ctl[0 +: CLWB]};
-    wire signed [SB-1:0] u_old = um[maddr(bank ? 1 : 0, r_p, r_r, r_cl)];
-    wire signed [VB-1:0] w_old = wm[maddr(bank ? 1 : 0, r_p, r_r, r_cl)];
-    wire [31:0] r_ea = (EF != 0) ? (r_p * ROWS + r_r) * SW + r_cl : 32'd0;
-    wire signed [EWB-1:0] ew_old = ewm[r_ea];
-    wire signed [EUB-1:0] eu_old = eum[r_ea];
     wire signed [SB-1:0] u_new;
     wire signed [VB-1:0] w_new;
     wire signed [63:0] ew_new, eu_new;
@@ -509,7 +640,7 @@ module cnn_pe (
     wire [63:0] r_dix = (DITHER != 0) ? {31'd0, r_p * N + cellno(r_r, r_cl), 1'b0} : 64'd0;
     cnn_update #(.KIND(KIND), .SB(SB), .SF(SF), .VB(VB), .VF(VF), .AB(AB), .AF(AF),
                  .RMODE(RMODE), .OMODE(OMODE), .AMODE(AMODE), .EF(EF), .DITHER(DITHER), .SEED(SEED))
-        u_update (.acc(ra_acc), .u_old(u_old), .w_old(w_old), .step({32'd0, step_no}), .dix(r_dix),
+        u_update (.acc(ra_acc), .u_old(ra_uo), .w_old(ra_wo), .step({32'd0, step_no}), .dix(r_dix),
                   .ew_old({{(64-EWB){ew_old[EWB-1]}}, ew_old}), .eu_old({{(64-EUB){eu_old[EUB-1]}}, eu_old}),
                   .u_new(u_new), .w_new(w_new), .ew_new(ew_new), .eu_new(eu_new), .ev(ev_new));
 
@@ -523,16 +654,16 @@ module cnn_pe (
     end
     wire [ZW-1:0] wb = z[NPAD];
     localparam integer ZT = ZW - EWB - EUB;     // the control and state fields below the remainders
-    wire wb_v = wb[ZT-1];
+    assign wb_all = wb[ZT-1:0];
+    assign wb_v = wb[ZT-1];
     wire wb_e = wb[ZT-4];
-    wire [EWB-1:0] wb_ew = wb[ZT + EUB +: EWB];
-    wire [EUB-1:0] wb_eu = wb[ZT +: EUB];
-    wire [31:0] wb_p = {{(32-LWB){1'b0}}, wb[SB+VB+2+RWB+CLWB +: LWB]};
-    wire [31:0] wb_r = {{(32-RWB){1'b0}}, wb[SB+VB+2+CLWB +: RWB]};
-    wire [31:0] wb_cl = {{(32-CLWB){1'b0}}, wb[SB+VB+2 +: CLWB]};
-    wire [31:0] wb_ea = (EF != 0) ? (wb_p * ROWS + wb_r) * SW + wb_cl : 32'd0;
-    wire [SB-1:0] wb_u = wb[VB+2 +: SB];
-    wire [VB-1:0] wb_w = wb[2 +: VB];
+    assign wb_ew = wb[ZT + EUB +: EWB];
+    assign wb_eu = wb[ZT +: EUB];
+    assign wb_p = {{(32-LWB){1'b0}}, wb[SB+VB+2+RWB+CLWB +: LWB]};
+    assign wb_r = {{(32-RWB){1'b0}}, wb[SB+VB+2+CLWB +: RWB]};
+    assign wb_cl = {{(32-CLWB){1'b0}}, wb[SB+VB+2 +: CLWB]};
+    assign wb_u = wb[VB+2 +: SB];
+    assign wb_w = wb[2 +: VB];
     wire [1:0] wb_ev = wb[1:0];
 
     reg done_flag;
@@ -551,49 +682,19 @@ module cnn_pe (
         end
     end
 
-    // ------------------------------------------------------------------ state memory writes
-    wire [31:0] ld_p32 = {{(32-LWB){1'b0}}, ld_p};
-    wire [31:0] ld_r32 = {{(32-RWB){1'b0}}, ld_r};
-    wire [31:0] ld_cl32 = {{(32-CLWB){1'b0}}, ld_cl};
-    always @(posedge clk) begin
-        if (ld_en) begin
-            um[maddr(0, ld_p32, ld_r32, ld_cl32)] <= ld_u;
-            um[maddr(1, ld_p32, ld_r32, ld_cl32)] <= ld_u;
-            wm[maddr(0, ld_p32, ld_r32, ld_cl32)] <= ld_w;
-            wm[maddr(1, ld_p32, ld_r32, ld_cl32)] <= ld_w;
-            if (EF != 0) begin                  // a loaded state starts with no remainders
-                ewm[(ld_p32 * ROWS + ld_r32) * SW + ld_cl32] <= {EWB{1'b0}};
-                eum[(ld_p32 * ROWS + ld_r32) * SW + ld_cl32] <= {EUB{1'b0}};
-            end
-        end else if (wb_v) begin
-            um[maddr(bank ? 0 : 1, wb_p, wb_r, wb_cl)] <= wb_u;
-            wm[maddr(bank ? 0 : 1, wb_p, wb_r, wb_cl)] <= wb_w;
-            if (EF != 0) begin
-                ewm[wb_ea] <= wb_ew;
-                eum[wb_ea] <= wb_eu;
-            end
-        end
-    end
-
-    wire [31:0] dbg_p32 = {{(32-LWB){1'b0}}, dbg_p};
-    wire [31:0] dbg_r32 = {{(32-RWB){1'b0}}, dbg_r};
-    wire [31:0] dbg_cl32 = {{(32-CLWB){1'b0}}, dbg_cl};
-    assign dbg_u = um[maddr(bank ? 1 : 0, dbg_p32, dbg_r32, dbg_cl32)];
-    assign dbg_w = wm[maddr(bank ? 1 : 0, dbg_p32, dbg_r32, dbg_cl32)];
+    assign dbg_u = urd[NRU*SB +: SB];
+    assign dbg_w = wrd;
 
     // ------------------------------------------------------------------ halo exchange
     // word i of the 2 L M this PE sends: i < L M from its left column (to the left neighbour),
-    // else from its right column (to the right neighbour); i = layer * M + row in each column
+    // else from its right column (to the right neighbour); i = layer * M + row in each column.
+    // The idle lanes' u copies read them a cycle ahead (see the read addresses above).
     reg [HW*SB-1:0] tx_r;
-    integer h, hw_i, hw_c;
+    integer h;
     always @* begin
         tx_r = {HW*SB{1'b0}};
-        for (h = 0; h < HW; h = h + 1) begin
-            hw_i = halo_base + h;
-            hw_c = (hw_i < HALO) ? 0 : SW - 1;
-            hw_i = (hw_i < HALO) ? hw_i : ((hw_i < 2 * HALO) ? hw_i - HALO : 0);
-            tx_r[h*SB +: SB] = um[maddr(bank ? 1 : 0, hw_i / ROWS, hw_i % ROWS, hw_c)];
-        end
+        for (h = 0; h < HW; h = h + 1)
+            tx_r[h*SB +: SB] = urd[h*SB +: SB];
     end
     assign tx_data = tx_r;
 
@@ -610,8 +711,8 @@ module cnn_pe (
     end
 
     // bits of the 32-bit index arithmetic above that the narrower fields do not need
-    wire unused = &{1'b0, fix_cell32, ini_ent, ini_p32, tm_cell32, cur_cell, a_p, a_cell, r_ea, wb_ea, ew_new, eu_new, r_dix,
-                    1'b0};
+    wire unused = &{1'b0, fix_cell32, tm_a32, b_ctl, ini_ent, a32, cur_cell, b_p32, b_cell32, a_ea, wb_ea, e_wa, st_wa32, ew_new, eu_new,
+                    r_dix, wb_all, 1'b0};
 endmodule
 
 `default_nettype wire

@@ -31,7 +31,7 @@ module tb_cnn;
     localparam integer HWW = FAW + SB;
     localparam integer NFD = (NFT > 0) ? NFT : 1;
 
-    reg clk, rst, step_req, ld_en;
+    reg clk, rst, step_req, ld_en, ld_b;
     reg [31:0] nwords;
     reg [RWB-1:0] ld_r, dbg_r;
     reg [CCW-1:0] ld_c, dbg_c;
@@ -63,13 +63,13 @@ module tb_cnn;
     cnn_chip #(.ROWS(ROWS), .COLS(COLS), .L(L), .P(P), .K(K), .W(W), .SV(SV), .D(D), .B(B), .HW(HW),
                .BUS_LAT(BUS_LAT), .BUS_NUM(BUS_NUM), .BUS_DEN(BUS_DEN), .SB(SB), .SF(SF), .VB(VB),
                .VF(VF), .CB(CB), .CF(CF), .TK(TK), .EF(EF), .DITHER(DITHER), .SEED(SEED), .AB(AB), .KIND(KIND), .RMODE(RMODE), .OMODE(OMODE),
-               .AMODE(AMODE), .BND_R(BND_R), .BND_C(BND_C), .TMAX(TMAX), .WPC(WPC),
-               .SELF_LS(SELF_LS), .BIAS_LS(BIAS_LS), .NBW(NBW), .OW(OW), .HAS_COEF(HAS_COEF),
+               .AMODE(AMODE), .BND_R(BND_R), .BND_C(BND_C), .TMAX(TMAX),
+               .BIAS_LS(BIAS_LS), .NBW(NBW), .HAS_COEF(HAS_COEF),
                .HAS_SELF(HAS_SELF), .HAS_INPUT(HAS_INPUT), .HAS_BIAS(HAS_BIAS),
                .HAS_FIXED(HAS_FIXED), .HAS_NBR(HAS_NBR)) dut (
         .clk(clk), .rst(rst), .ready(ready), .step_req(step_req), .nwords(nwords),
         .host_words(hwords), .host_take(take), .busy(busy), .step_cycles(chip_cycles),
-        .events(events), .ld_en(ld_en), .ld_r(ld_r), .ld_c(ld_c), .ld_p(ld_p), .ld_u(ld_u),
+        .events(events), .ld_en(ld_en), .ld_b(ld_b), .ld_r(ld_r), .ld_c(ld_c), .ld_p(ld_p), .ld_u(ld_u),
         .ld_w(ld_w), .dbg_r(dbg_r), .dbg_c(dbg_c), .dbg_p(dbg_p), .dbg_u(dbg_u), .dbg_w(dbg_w));
 
     // one clock cycle: inputs settle, rising edge, then the host advances past the words the
@@ -96,6 +96,7 @@ module tb_cnn;
         rst = 1'b1;
         step_req = 1'b0;
         ld_en = 1'b0;
+        ld_b = 1'b0;
         nwords = 32'd0;
         ld_r = 0; ld_c = 0; ld_p = 0; ld_u = 0; ld_w = 0;
         dbg_r = 0; dbg_c = 0; dbg_p = 0;
@@ -148,16 +149,18 @@ module tb_cnn;
             $display("tb_cnn: FAIL initialisation did not finish in %0d cycles", limit);
             $finish;
         end
-        for (c = 0; c < n_cells; c = c + 1)
-            for (p = 0; p < n_layers; p = p + 1) begin
-                ld_en = 1'b1;
-                ld_r = c / COLS;
-                ld_c = c % COLS;
-                ld_p = p;
-                ld_u = x0[c * L + p];
-                ld_w = w0[c * L + p];
-                tick;
-            end
+        for (k = 0; k < 2; k = k + 1)             // both banks (fixed cells are never written back)
+            for (c = 0; c < n_cells; c = c + 1)
+                for (p = 0; p < n_layers; p = p + 1) begin
+                    ld_en = 1'b1;
+                    ld_b = k[0];
+                    ld_r = c / COLS;
+                    ld_c = c % COLS;
+                    ld_p = p;
+                    ld_u = x0[c * L + p];
+                    ld_w = w0[c * L + p];
+                    tick;
+                end
         ld_en = 1'b0;
 
         sent = 0;
@@ -187,7 +190,7 @@ module tb_cnn;
                     dbg_r = c / COLS;
                     dbg_c = c % COLS;
                     dbg_p = p;
-                    #1;
+                    tick;                           // synchronous read: the word follows a clock
                     word = $signed(dbg_u);
                     $fwrite(fd, " %0d", word);
                     if (fixm[c] && dbg_u != x0[c * L + p]) begin
@@ -202,7 +205,7 @@ module tb_cnn;
                     dbg_r = c / COLS;
                     dbg_c = c % COLS;
                     dbg_p = p;
-                    #1;
+                    tick;                           // synchronous read: the word follows a clock
                     word = $signed(dbg_w);
                     $fwrite(fd, " %0d", word);
                 end
