@@ -6,6 +6,7 @@ from pathlib import Path
 
 from fixedpoint import Format, OVERFLOW, ROUNDING
 from templates.program import NOISE_SHAPINGS, TAP_SCALINGS, ChipFormats
+from cnn_array.memory import ChipMemory
 from cnn_array.microarch import MicroArch
 from cnn_array.schema import Doc
 
@@ -25,6 +26,7 @@ class Chip:
     source: str                    # file it was loaded from
     microarch: MicroArch | None = None   # digital chips with a micro-architecture section
     extra: dict = field(default_factory=dict)   # sections other models read (analog)
+    memory: ChipMemory | None = None     # on-chip memories per PE (None: unbounded; docs/tiling.md)
 
 
 def names() -> list[str]:
@@ -50,7 +52,7 @@ def load_chip(name_or_path: str | Path) -> Chip:
             raise ValueError(f"unknown chip {str(name_or_path)!r}; shipped chips: {', '.join(names())} "
                              "(or give a path to a chip YAML)")
     doc = Doc.load(p)
-    doc.check_keys({"name", "kind", "description", "arithmetic", "microarch", "analog", "integrator"})
+    doc.check_keys({"name", "kind", "description", "arithmetic", "microarch", "analog", "integrator", "memory"})
     kind = doc.text("kind", choices=("digital", "analog"))
     formats = None
     if kind == "digital":
@@ -80,5 +82,11 @@ def load_chip(name_or_path: str | Path) -> Chip:
                                  f"(e.g. s{fmt.word_bits}.{fmt.word_bits - 2})")
     extra = {k: doc.data[k] for k in ("analog", "integrator") if k in doc.data}
     ma = MicroArch.from_doc(doc.sub("microarch")) if doc.has("microarch") else None
+    mem = None
+    if doc.has("memory"):
+        if ma is None:
+            raise ValueError(f"{doc.where}: memory: the memories belong to the PEs of a microarch section, and this "
+                             "chip has none; add a microarch section or remove memory")
+        mem = ChipMemory.from_doc(doc.sub("memory"))
     return Chip(name=doc.text("name"), kind=kind, description=doc.text("description", ""),
-                formats=formats, source=str(p), extra=extra, microarch=ma)
+                formats=formats, source=str(p), extra=extra, microarch=ma, memory=mem)

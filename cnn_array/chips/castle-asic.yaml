@@ -23,3 +23,12 @@ microarch:
   barrier_cycles: 2
   halo_words_per_cycle: 1
   bus: {latency_cycles: 1000, words_per_cycle: 0.25}  # host link, 1 us latency (assumption)
+# On-chip memories per PE, in 12-bit words (docs/tiling.md). ASSUMPTION: CASTLE streams the image
+# through three line buffers per processor from external memory (Keresztes et al. 1999); this
+# micro-architecture keeps the array on chip instead, in SRAM macros sized here so the shipped scenes
+# fit (fig3-ellipsoid on 24 PEs: 720 state, 1242 template, 27 line-buffer words per PE). Not
+# published figures; larger nets run in tiles.
+memory:
+  state_words_per_pe: 4096       # two banks of u and w, stripe + 2 ghost columns, all layers
+  template_words_per_pe: 8192    # coefficient streams of space-variant programs
+  line_buffer_words_per_pe: 256  # three rows of the stripe and its ghost columns

@@ -23,3 +23,13 @@ microarch:
   barrier_cycles: 4
   halo_words_per_cycle: 2
   bus: {latency_cycles: 200, words_per_cycle: 0.5}   # PCIe-class host link, 1 us latency at 200 MHz (assumption)
+# On-chip memories per PE, in 18-bit words (docs/tiling.md). ASSUMPTION: sized from the block RAM of
+# a Lattice ECP5 LFE5UM-85F, the 18 x 18-multiplier part the synthesis flow targets: 208 DP16KD
+# blocks of 18 kbit, each 1024 x 18-bit words (Lattice ECP5 and ECP5-5G family data sheet,
+# FPGA-DS-02012); 51 blocks per PE x 4 PEs = 204 of the 208, the rest for the host bus FIFOs.
+# Fits the shipped scenes (fig3-ellipsoid: 1680 state, 6210 template, 63 line-buffer words per PE)
+# and ellipsoid nets up to 50 x 50; larger nets run in tiles.
+memory:
+  state_words_per_pe: 10240      # 10 DP16KD: two banks of u and w, stripe + 2 ghost columns, all layers
+  template_words_per_pe: 40960   # 40 DP16KD: coefficient streams of space-variant programs
+  line_buffer_words_per_pe: 1024 # 1 DP16KD: three rows of the stripe and its ghost columns
