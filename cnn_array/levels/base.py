@@ -28,7 +28,12 @@ import numpy as np
 from cnn_array.loads import Loads
 from cnn_array.problem import Problem
 
-__all__ = ["EVERY_STEP", "Level", "no_program", "NOTHING", "Record", "record_rows", "State", "Trace", "Unsupported"]
+__all__ = ["EVERY_STEP", "Level", "no_program", "NOTHING", "Record", "record_rows", "State", "tile_plan",
+           "TILINGS", "tiling_options", "Trace", "Unsupported"]
+
+#: ``tiling`` option of the levels that tile: ``auto`` tiles what exceeds the chip (its array or
+#: memories); ``off`` runs it untiled, as on a hypothetical chip large enough (docs/tiling.md)
+TILINGS = ("auto", "off")
 
 
 class Unsupported(ValueError):
@@ -181,6 +186,32 @@ def no_program(problem: Problem, what: str, microarch: bool = False) -> str | No
         return (f"chip {name} has no microarch section; {what} needs a digital chip with one "
                 "(shipped: castle-asic, falcon-fpga)")
     return None
+
+
+def tiling_options(level: str, tiling: str, halo: int | None) -> dict:
+    """The validated ``tiling`` and ``halo`` options of a level that tiles (``halo``: cells of
+    overlap, None for the level's rule)."""
+    if tiling not in TILINGS:
+        raise ValueError(f"{level} level: tiling must be one of {', '.join(TILINGS)}, got {tiling!r}")
+    if halo is not None and (isinstance(halo, bool) or not isinstance(halo, int) or halo < 0):
+        raise ValueError(f"{level} level: halo must be a whole number of cells >= 0, got {halo!r}")
+    return {"tiling": tiling, "halo": halo}
+
+
+def tile_plan(problem: Problem, options: dict):
+    """The ``cnn_array.tiling.TilePlan`` of a digital problem too large for its chip's memories (None
+    when it fits, the chip has no memory section or ``tiling`` is off); ValueError (one line) when
+    it cannot be tiled."""
+    chip, prog = problem.chip, problem.program
+    if options.get("tiling", "auto") == "off" or prog is None or chip is None or chip.memory is None \
+            or chip.microarch is None:
+        return None
+    from cnn_array.tiling import plan
+    halo = options.get("halo")
+    if halo == 0:
+        raise ValueError("halo 0: a digital tile needs a halo of at least one cell per step of a round; give --halo 1 "
+                         "or more")
+    return plan(prog, chip.microarch, chip.memory, halo, chip_label(chip))
 
 
 def chip_label(chip) -> str:

@@ -9,6 +9,11 @@ record of ``cnn_array.cycle.FIELDS`` whose total follows the closed form
 With ``vcd=FILE`` the compiled path runs and, on its first call, the interpreter also runs the
 first ``vcd_steps`` steps from the same state and writes their waveform; their words and cycle
 records must equal the compiled path's (RuntimeError otherwise).
+
+A program larger than its chip's memories runs in tiles (``cnn_array.tiling.TiledCycleModel``, the
+compiled path; ``tiling="off"`` runs it whole, ``halo`` fixes the halo): each step's record sums the
+tiles' steps, with the tile loads and write-backs over the host bus in ``host_io`` and ``total``;
+the report's ``tiling`` holds the plan and the measured cycles (docs/tiling.md).
 """
 from __future__ import annotations
 
@@ -17,11 +22,12 @@ from dataclasses import asdict
 import numpy as np
 
 from cnn_array.cycle import FIELDS, CycleModel, CycleState, CycleTrace
-from cnn_array.levels.base import NOTHING, Level, Record, State, Trace, no_program, record_rows
+from cnn_array.levels.base import NOTHING, Level, Record, State, Trace, no_program, record_rows, tile_plan, tiling_options
 from cnn_array.levels.fixed import load_words, si_of_words
 from cnn_array.loads import Loads
 from cnn_array.microarch import readback_cycles
 from cnn_array.problem import Problem
+from cnn_array.tiling import TiledCycleModel
 
 __all__ = ["CycleLevel", "PATHS"]
 
@@ -29,17 +35,20 @@ PATHS = ("compiled", "interpreted")
 
 
 class CycleLevel(Level):
-    """Cycle-accurate model of a digital chip's micro-architecture (options: ``path``, ``vcd``)."""
+    """Cycle-accurate model of a digital chip's micro-architecture (options: ``path``, ``vcd``;
+    ``tiling``, ``halo`` for programs larger than the chip's memories)."""
 
     name = "cycle"
     summary = "cycle-accurate micro-architecture: the fixed-point words plus cycles and stalls per step"
     digital = True
     has_cycles = True
 
-    def __init__(self, path: str = "compiled", vcd: str | None = None, vcd_steps: int = 2, **options) -> None:
+    def __init__(self, path: str = "compiled", vcd: str | None = None, vcd_steps: int = 2, tiling: str = "auto",
+                 halo: int | None = None, **options) -> None:
         if path not in PATHS:
             raise ValueError(f"cycle level: path must be one of {', '.join(PATHS)}, got {path!r}")
-        super().__init__(path=path, vcd=vcd, vcd_steps=int(vcd_steps), **options)
+        super().__init__(path=path, vcd=vcd, vcd_steps=int(vcd_steps), **tiling_options("cycle", tiling, halo),
+                         **options)
 
     def supports(self, problem: Problem) -> str | None:
         why = no_program(problem, "the cycle model", microarch=True)
@@ -48,13 +57,20 @@ class CycleLevel(Level):
         chip = problem.chip
         try:
             CycleModel(problem.program, chip.microarch)
+            plan = tile_plan(problem, self.options)
         except (ValueError, RuntimeError) as exc:
             return str(exc).splitlines()[0]
+        if plan is not None and (self.options["path"] == "interpreted" or self.options["vcd"]):
+            what = "--vcd" if self.options["vcd"] else "path interpreted"
+            return (f"{what} runs one untiled array, and {problem.name} exceeds the memories of {chip.name} "
+                    f"({'; '.join(plan.memory.overflow(plan.need))}), so it runs in tiles: use the compiled path "
+                    "without --vcd")
         return None
 
     def initial(self, problem: Problem, x: np.ndarray | None = None, w: np.ndarray | None = None) -> State:
         self.require(problem)
-        cm = CycleModel(problem.program, problem.chip.microarch)
+        plan = tile_plan(problem, self.options)
+        cm = CycleModel(problem.program, problem.chip.microarch) if plan is None else TiledCycleModel(plan)
         x = problem.initial_words() if x is None else x
         inner = cm.initial(x, w)
         return State(problem, self.name, inner.x, inner.w, 0, inner.events_per_cell, cm, inner,
@@ -111,6 +127,12 @@ class CycleLevel(Level):
                                             "load_cells": readback_cycles(ma, prog.n_layers * n_probe)}
         if "vcd" in state.extra:
             out["cycles"]["vcd"] = state.extra["vcd"]
+        if isinstance(cm, TiledCycleModel):
+            out["tiling"] = cm.report()
+            tr = self.trace(state)
+            if state.steps:
+                out["tiling"]["measured_cycles_per_step"] = float(tr["total"].mean())
+                out["tiling"]["measured_transfer_cycles_per_step"] = float(tr["host_io"].mean())
         return out
 
     def left_out(self, state: State) -> list[str]:

@@ -5,16 +5,22 @@ step): ``csr`` (``cnn_array.models.fixed.FixedModel``: any net, pruned taps in C
 ``stencil`` (``cnn_array.models.stencil.StencilModel``: grid programs as streamed 3 x 3 planes).
 ``backend="auto"`` (default) takes the stencil path whenever the program allows it. This level is
 the reference every other digital level is compared against.
+
+A program larger than its chip's memories (the chip YAML's ``memory`` section) runs in tiles
+streamed through the chip (``cnn_array.tiling``; ``tiling="off"`` runs it whole, ``halo`` fixes the
+halo); the words are those of the untiled run, and the report's ``tiling`` holds the plan, the host
+transfers and the closed-form cycles per step (docs/tiling.md).
 """
 from __future__ import annotations
 
 import numpy as np
 
-from cnn_array.levels.base import NOTHING, Level, Record, State, Trace, no_program, record_rows
+from cnn_array.levels.base import NOTHING, Level, Record, State, Trace, no_program, record_rows, tile_plan, tiling_options
 from cnn_array.loads import Loads
 from cnn_array.models.fixed import FixedModel, FixedState
 from cnn_array.models.stencil import StencilModel
 from cnn_array.problem import Problem
+from cnn_array.tiling import TiledModel
 from fixedpoint import to_float
 from templates.program import Program
 
@@ -32,16 +38,17 @@ def si_of_words(prog: Program, x: np.ndarray, w: np.ndarray | None) -> tuple[np.
 
 
 class FixedLevel(Level):
-    """Bit-exact fixed-point words of a chip program (options: ``backend``)."""
+    """Bit-exact fixed-point words of a chip program (options: ``backend``; ``tiling``, ``halo``
+    for programs larger than the chip's memories)."""
 
     name = "fixed"
     summary = "bit-exact fixed-point functional model (CSR or stencil back end)"
     digital = True
 
-    def __init__(self, backend: str = "auto", **options) -> None:
+    def __init__(self, backend: str = "auto", tiling: str = "auto", halo: int | None = None, **options) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"fixed level: backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-        super().__init__(backend=backend, **options)
+        super().__init__(backend=backend, **tiling_options("fixed", tiling, halo), **options)
 
     def supports(self, problem: Problem) -> str | None:
         why = no_program(problem, "the fixed-point model")
@@ -50,6 +57,10 @@ class FixedLevel(Level):
         if self.options["backend"] == "stencil" and not StencilModel.applicable(problem.program):
             return ("the stencil back end needs a grid program with per-axis boundary rules; "
                     "use backend csr (any net)")
+        try:
+            tile_plan(problem, self.options)
+        except ValueError as exc:
+            return str(exc)
         return None
 
     def engine(self, prog: Program) -> FixedModel | StencilModel:
@@ -62,7 +73,8 @@ class FixedLevel(Level):
     def initial(self, problem: Problem, x: np.ndarray | None = None, w: np.ndarray | None = None) -> State:
         self.require(problem)
         prog = problem.program
-        eng = self.engine(prog)
+        plan = tile_plan(problem, self.options)
+        eng = self.engine(prog) if plan is None else TiledModel(plan, self.engine)
         x = problem.initial_words() if x is None else x
         inner = eng.initial(x, w)
         inner.events_per_step = None            # the trace carries per-step events
@@ -83,6 +95,10 @@ class FixedLevel(Level):
 
     def left_out(self, state: State) -> list[str]:
         return state.engine.left_out()
+
+    def report(self, state: State) -> dict:
+        eng = state.engine
+        return {"tiling": eng.report()} if isinstance(eng, TiledModel) else {}
 
 
 def load_words(prog: Program, k0: int, steps: int, loads: Loads | None) -> tuple[np.ndarray | None, np.ndarray | None]:

@@ -1,0 +1,546 @@
+"""Tiles of a digital program too large for its chip's memories, streamed through the chip (docs/tiling.md).
+
+A grid program whose footprint (``cnn_array.memory.footprint``) exceeds the chip's memories is
+split into ``nr x nc`` rectangular tiles. Each tile owns a block of cells (the blocks partition
+the grid) and is run on the chip as a **window**: its block plus a halo of ``k`` cells on every
+side that is not an edge of the whole grid (a wrapped axis has no edge). A round is ``k`` steps
+(temporal blocking): per round, tile by tile, the host loads the window's state words (and its
+template words, unless every tile's templates fit the template memory at once), the chip runs
+``k`` steps of the window's program, and the host reads back the owned block's state words.
+
+Why it is exact: a 3 x 3 tap reads cells one row and one column away, so a wrong value moves one
+cell per step. Only the window's outermost ring reads cells outside the window (whatever its
+boundary rule puts there); after j steps the cells within j - 1 of that ring may be wrong, so
+with a halo of k the owned block is exact after k steps. Every tile of a round reads the state
+at the start of the round (the host keeps the two copies a chip keeps in its two banks), so the
+words after every round, and the words and events of every owned cell, are those of the untiled
+run. The window's program is the whole program's words sliced to the window
+(``window_program``): no re-quantization.
+
+The planner (``plan``) tries halos k = 1 .. ``K_MAX`` and tile grids, keeps the ones whose
+largest window fits the memories, estimates cycles per step from the closed form of
+docs/microarch.md plus the host-bus transfers, builds the best ``EXACT_CANDIDATES`` exactly and
+keeps the fastest: ``(sum over tiles of (load + k steps + write-back)) / k`` cycles per step.
+Refused in one line: general meshes, grids whose neighbour table follows no per-axis boundary
+rule, dithered rounding (its offsets are drawn from the cell's index in the whole net), and a
+memory too small for any window.
+
+``TiledModel`` runs the fixed-point level's back end tile by tile (same words as the untiled
+run); ``TiledCycleModel`` runs the cycle model tile by tile and adds the transfers to the cycle
+records.
+"""
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from cnn_array.cycle import FIELDS, CycleModel, CycleState, CycleTrace
+from cnn_array.memory import ChipMemory, Footprint, cell_words, footprint, stripe_footprint
+from cnn_array.microarch import MicroArch, StepCycles, active_taps, bus_cycles, space_variant, step_cycles
+from cnn_array.models.fixed import FixedState, load_arrays, trace_buffers
+from templates.program import Program, grid_boundary, grid_table
+
+__all__ = ["EXACT_CANDIDATES", "K_MAX", "plan", "Tile", "TiledCycleModel", "TiledModel", "TilePlan",
+           "window_program"]
+
+K_MAX = 32               # largest halo (= steps per round) the planner tries, cells
+EXACT_CANDIDATES = 4     # plans built exactly (windows, programs, footprints) out of the best estimates
+
+_H = FIELDS.index("host_io")
+_T = FIELDS.index("total")
+_W = FIELDS.index("host_words")
+_E = FIELDS.index("events")
+
+
+@dataclass(frozen=True, eq=False)
+class Tile:
+    """One tile: its window (global rows and columns, cells in window order), the window cells it
+    owns, the window's program, its footprint and its host-bus words per round."""
+
+    rows: np.ndarray          # (R,) global row of each window row
+    cols: np.ndarray          # (C,) global column of each window column
+    cells: np.ndarray         # (R C,) global cell of each window cell (row-major)
+    own: np.ndarray           # window index of each cell this tile owns (writes back)
+    prog: Program             # the window's program
+    need: Footprint           # its memory footprint (busiest PE)
+    template_words: int       # its coefficient words (template memory), all PEs
+    words_in: int             # host-bus words loaded per round (state, remainders, templates unless resident)
+    words_out: int            # host-bus words read back per round (owned cells' state and remainders)
+    step: StepCycles          # closed-form cycles of one of its steps without host writes
+    order: np.ndarray         # argsort of ``cells`` (window index of each cell in ascending global order)
+
+    @property
+    def owned(self) -> np.ndarray:
+        """Global cells this tile owns."""
+        return self.cells[self.own]
+
+    def local(self, cells: np.ndarray) -> np.ndarray:
+        """Window index of each global cell in ``cells`` (-1: not in the window)."""
+        srt = self.cells[self.order]
+        pos = np.minimum(np.searchsorted(srt, cells), srt.size - 1)
+        return np.where(srt[pos] == cells, self.order[pos], -1)
+
+
+@dataclass(frozen=True, eq=False)
+class TilePlan:
+    """How a program runs in tiles on a chip: ``steps_per_round`` k (= the halo in cells, one cell
+    per step for 3 x 3 taps), the ``split`` (tiles along rows, columns), the tiles, whether every
+    tile's templates stay in template memory (``resident``), and what the untiled program needs."""
+
+    prog: Program
+    ma: MicroArch
+    memory: ChipMemory
+    steps_per_round: int
+    split: tuple[int, int]
+    tiles: tuple[Tile, ...]
+    resident: bool
+    need: Footprint
+
+    @property
+    def halo(self) -> int:
+        """Halo width, cells (k: one cell per step of a round)."""
+        return self.steps_per_round
+
+    @property
+    def setup_words(self) -> int:
+        """Template words loaded once before the first round (resident templates), else 0."""
+        return sum(t.template_words for t in self.tiles) if self.resident else 0
+
+    def rounds(self, k0: int, steps: int) -> list[tuple[int, int]]:
+        """Rounds [a, b) (absolute steps) of an advance of ``steps`` steps from step ``k0``: rounds
+        start at multiples of k, so a run's rounds do not depend on how it is split into calls
+        (a call boundary inside a round cuts it short: one more load and write-back)."""
+        k, out, a = self.steps_per_round, [], k0
+        while a < k0 + steps:
+            b = min(k0 + steps, (a // k + 1) * k)
+            out.append((a, b))
+            a = b
+        return out
+
+    def round_cycles(self, steps: int, force_words: np.ndarray | None = None) -> int:
+        """Closed-form cycles of a round of ``steps`` steps: per tile, the load, the steps (with
+        ``force_words`` (tiles, steps) words the host writes before each step) and the write-back."""
+        total = 0
+        for i, t in enumerate(self.tiles):
+            host = 0 if force_words is None else sum(bus_cycles(self.ma, int(f)) for f in force_words[i])
+            total += bus_cycles(self.ma, t.words_in) + steps * t.step.total + host + bus_cycles(self.ma, t.words_out)
+        return total
+
+    @property
+    def cycles_per_step(self) -> float:
+        """Cycles per step of full rounds without host force writes."""
+        return self.round_cycles(self.steps_per_round) / self.steps_per_round
+
+    def summary(self) -> dict:
+        """The plan and its costs as a JSON-ready dict (words, cycles at the chip clock, seconds)."""
+        k, ma = self.steps_per_round, self.ma
+        untiled = step_cycles(self.prog, ma).total
+        w_in = sum(t.words_in for t in self.tiles)
+        w_out = sum(t.words_out for t in self.tiles)
+        bus = sum(bus_cycles(ma, t.words_in) + bus_cycles(ma, t.words_out) for t in self.tiles)
+        macs = sum(t.step.macs for t in self.tiles)
+        cps = self.cycles_per_step
+        biggest = max(self.tiles, key=lambda t: t.cells.size)
+        return {"tiles": len(self.tiles), "split": list(self.split), "halo": self.halo, "steps_per_round": k,
+                "tile_max": [int(biggest.rows.size), int(biggest.cols.size)],
+                "exceeds": self.memory.overflow(self.need), "memory": self.memory.as_dict(),
+                "need_untiled": self.need.as_dict(),
+                "need_tile_max": {f"{m}_words_per_pe": max(getattr(t.need, m) for t in self.tiles)
+                                  for m in ("state", "template", "line_buffer")},
+                "templates_resident": self.resident, "setup_transfer_words": self.setup_words,
+                "transfer_words_per_round": {"in": w_in, "out": w_out},
+                "transfer_words_per_step": (w_in + w_out) / k, "transfer_cycles_per_step": bus / k,
+                "cycles_per_step": cps, "untiled_cycles_per_step": untiled, "extra_cycles_per_step": cps - untiled,
+                "latency_s_per_step": cps / ma.clock_hz,
+                "redundant_macs_fraction": macs / max(step_cycles(self.prog, ma).macs, 1) - 1.0}
+
+
+# ----------------------------------------------------------------------------------------- windows
+
+def window_program(prog: Program, rows: np.ndarray, cols: np.ndarray, row_rule: str, col_rule: str) -> Program:
+    """The program of the window ``rows`` x ``cols`` (global indices, window order) of grid program
+    ``prog``: its words sliced to the window's cells, taps wired by ``grid_table`` with the given
+    boundary rules; a tap that reads outside the window is absent (its coefficient zeroed)."""
+    N = prog.grid[1]
+    cells = (np.asarray(rows)[:, None] * N + np.asarray(cols)[None, :]).ravel()
+    nbr = grid_table(len(rows), len(cols), row_rule, col_rule)
+    keep = nbr >= 0
+    prov = dict(prog.provenance)
+    prov["window"] = {"rows": [int(rows[0]), int(rows[-1])], "cols": [int(cols[0]), int(cols[-1])]}
+    return dataclasses.replace(
+        prog, grid=(len(rows), len(cols)), nbr=nbr, coef=prog.coef[:, :, cells] * keep,
+        self_coef=prog.self_coef[:, cells], input_coef=prog.input_coef[cells], bias=prog.bias[:, cells],
+        fixed=prog.fixed[cells], coef_float=prog.coef_float[:, :, cells] * keep, self_float=prog.self_float[:, cells],
+        input_float=prog.input_float[cells], bias_float=prog.bias_float[:, cells], provenance=prov)
+
+
+def _axis(n: int, parts: int, k: int, wrap: bool) -> tuple[np.ndarray, np.ndarray] | None:
+    """(window lengths, owned lengths) of ``parts`` tiles along an axis of ``n`` cells with halo
+    ``k``; None when the split is impossible (more parts than cells, or a wrapped window longer
+    than the axis)."""
+    if parts > n:
+        return None
+    b = (np.arange(parts + 1) * n) // parts
+    own = np.diff(b)
+    if parts == 1:
+        return np.array([n]), own
+    if wrap:
+        win = own + 2 * k
+        return (win, own) if win.max() <= n else None
+    return np.minimum(n, b[1:] + k) - np.maximum(0, b[:-1] - k), own
+
+
+def _windows(n: int, parts: int, k: int, wrap: bool) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(global indices of the window, owned mask) of each tile along an axis (see ``_axis``)."""
+    b = (np.arange(parts + 1) * n) // parts
+    out = []
+    for a, e in zip(b[:-1], b[1:]):
+        if parts == 1:
+            pos = np.arange(n)
+        elif wrap:
+            pos = np.arange(a - k, e + k)
+        else:
+            pos = np.arange(max(0, a - k), min(n, e + k))
+        out.append((pos % n, (pos >= a) & (pos < e)))
+    return out
+
+
+# ----------------------------------------------------------------------------------------- planner
+
+@dataclass(frozen=True)
+class _Costs:
+    """What the estimate of a candidate needs of the program and the chip."""
+
+    words: tuple[int, int, int]      # cell_words with the streaming the tiles will have
+    cell_cycles: int                 # sum over layers of the cycles of one (cell, layer) update
+    layers: int
+
+
+def _estimate(c: _Costs, ma: MicroArch, mem: ChipMemory, rows: tuple, cols: tuple, k: int) -> float | None:
+    """Estimated cycles per step of the split with per-axis (window, owned) lengths ``rows``,
+    ``cols`` and halo ``k`` (every cell live, the whole program's taps), or None if its largest
+    window does not fit the memories."""
+    (rw, ro), (cw, co) = rows, cols
+    P = ma.pes
+    width = -(-cw // P)                                      # widest stripe of each tile column
+    fp = stripe_footprint(c.layers, P, int(rw.max()), int(width.max()), c.words)
+    banked, rem, tmpl = c.words
+    resident = int(rw.sum()) * int(width.sum()) * tmpl <= mem.template_words_per_pe
+    if fp.state > mem.state_words_per_pe or fp.line_buffer > mem.line_buffer_words_per_pe or \
+            not (resident or fp.template <= mem.template_words_per_pe):
+        return None
+    cells = rw[:, None] * cw[None, :]
+    owned = ro[:, None] * co[None, :]
+    w_in = cells * (banked + rem + (0 if resident else tmpl))
+    w_out = owned * (banked + rem)
+    lat, wpc = ma.bus_latency_cycles, ma.bus_words_per_cycle
+    bus = 2 * lat + np.ceil(w_in / wpc) + np.ceil(w_out / wpc)
+    halo = np.ceil(2 * rw * c.layers / ma.halo_words_per_cycle) if P > 1 else np.zeros(rw.shape)
+    step = halo[:, None] + (ma.pipeline_depth - 1) + ma.barrier_cycles + rw[:, None] * width[None, :] * c.cell_cycles
+    return float((bus + k * step).sum()) / k
+
+
+@dataclass(frozen=True)
+class _Search:
+    """The program and chip figures the planner's estimates need (computed once per plan)."""
+
+    N: int
+    wrap: tuple[bool, bool]
+    words: dict                      # streamed? -> cell_words
+    cycles: dict                     # streamed? -> cycles of one cell update, all layers
+    sv: bool                         # the whole program is space-variant
+    layers: int
+    ma: MicroArch
+    mem: ChipMemory
+
+    def cost(self, k: int, nr: int, ra: tuple, nc: int) -> float | None:
+        """Estimated cycles per step of the split (nr, nc) with halo k (None: does not fit)."""
+        ca = _axis(self.N, nc, k, self.wrap[1])
+        if ca is None:
+            return None
+        # a split wrapped axis gets open window edges, which can make a space-invariant program
+        # space-variant to the chip (docs/microarch.md): estimate it streamed
+        sv = self.sv or (self.wrap[0] and nr > 1) or (self.wrap[1] and nc > 1)
+        return _estimate(_Costs(self.words[sv], self.cycles[sv], self.layers), self.ma, self.mem, ra, ca, k)
+
+
+def _candidates(prog: Program, ma: MicroArch, mem: ChipMemory, rules: tuple[str, str],
+                ks: range) -> list[tuple[float, int, int, int]]:
+    """(estimated cycles per step, k, nr, nc) of the fitting splits: for each halo k and row count
+    nr, the fewest tile columns that fit (more columns only add halo)."""
+    M, N = prog.grid
+    T = active_taps(prog)
+    issue = -(-T // ma.multipliers_per_pe)
+    se = _Search(N, (rules[0] == "wrap", rules[1] == "wrap"), {sv: cell_words(prog, sv) for sv in (False, True)},
+                 {False: int(issue.sum()), True: int(np.maximum(issue, -(-T // ma.template_words_per_cycle)).sum())},
+                 space_variant(prog), prog.n_layers, ma, mem)
+    out = []
+    for k in ks:
+        for nr in range(1, M + 1):
+            ra = _axis(M, nr, k, se.wrap[0])
+            if ra is None:
+                continue
+            nc, est = 1, se.cost(k, nr, ra, 1)
+            if est is None:                     # fits(nc) is monotone for nc >= 2: bisect
+                lo, hi = 2, N
+                if hi < lo or se.cost(k, nr, ra, hi) is None:
+                    continue
+                while lo < hi:
+                    mid = (lo + hi) // 2
+                    lo, hi = (lo, mid) if se.cost(k, nr, ra, mid) is not None else (mid + 1, hi)
+                nc, est = lo, se.cost(k, nr, ra, lo)
+            out.append((est, k, nr, nc))
+            if nc == 1:
+                break                           # more row tiles only add halo
+    return out
+
+
+def _build(prog: Program, ma: MicroArch, mem: ChipMemory, rules: tuple[str, str], k: int, nr: int,
+           nc: int, need: Footprint) -> TilePlan | None:
+    """The exact plan of one split, or None if one of its windows does not fit the memories."""
+    M, N = prog.grid
+    wrap = tuple(r == "wrap" for r in rules)
+    # a split wrapped axis: the window edges are halo (any rule does; open); else the grid's rule
+    rr = "open" if wrap[0] and nr > 1 else rules[0]
+    cr = "open" if wrap[1] and nc > 1 else rules[1]
+    shells = []
+    for ri, rm in _windows(M, nr, k, wrap[0]):
+        for ci, cm in _windows(N, nc, k, wrap[1]):
+            tp = window_program(prog, ri, ci, rr, cr)
+            fp = footprint(tp, ma)
+            tw = int((~tp.fixed).sum()) * cell_words(tp)[2]
+            shells.append((ri, ci, np.flatnonzero((rm[:, None] & cm[None, :]).ravel()), tp, fp, tw))
+    resident = sum(s[4].template for s in shells) <= mem.template_words_per_pe   # every PE, every tile
+    tiles = []
+    for ri, ci, own, tp, fp, tw in shells:
+        if fp.state > mem.state_words_per_pe or fp.line_buffer > mem.line_buffer_words_per_pe or \
+                not (resident or fp.template <= mem.template_words_per_pe):
+            return None
+        banked, rem, _ = cell_words(tp)
+        cells = (ri[:, None] * N + ci[None, :]).ravel()
+        tiles.append(Tile(ri, ci, cells, own, tp, fp, tw, cells.size * (banked + rem) + (0 if resident else tw),
+                          own.size * (banked + rem), step_cycles(tp, ma), np.argsort(cells)))
+    owned = np.concatenate([t.owned for t in tiles])
+    if owned.size != prog.n_cells or np.unique(owned).size != owned.size:
+        raise RuntimeError("tiles do not partition the grid")
+    return TilePlan(prog, ma, mem, k, (nr, nc), tuple(tiles), resident, need)
+
+
+def plan(prog: Program, ma: MicroArch, memory: ChipMemory | None, halo: int | None = None,
+         chip: str = "the chip") -> TilePlan | None:
+    """How ``prog`` runs on a chip with micro-architecture ``ma`` and memories ``memory``: None when
+    it fits (or the chip's memories are unbounded), else the fastest ``TilePlan`` (module
+    docstring); ``halo`` fixes k. ValueError (one line naming the bound and the fix) when it
+    cannot be tiled."""
+    if memory is None:
+        return None
+    need = footprint(prog, ma)
+    if memory.fits(need):
+        return None
+    return _plan(prog, ma, memory, halo, chip, need)
+
+
+@lru_cache(maxsize=64)
+def _plan(prog: Program, ma: MicroArch, memory: ChipMemory, halo: int | None, chip: str,
+          need: Footprint) -> TilePlan:
+    why = f"{chip}: {'; '.join(memory.overflow(need))}"
+    fix = "or a chip with larger memories (its YAML's memory section)"
+    if prog.grid is None:
+        raise ValueError(f"{why}, and a general mesh cannot be tiled (halos follow grid rows and columns); "
+                         f"use a grid net {fix}")
+    bnd = grid_boundary(prog.nbr, prog.grid)
+    if bnd is None:
+        raise ValueError(f"{why}, and the grid's neighbour table follows no per-axis boundary rule, so it cannot "
+                         f"be tiled; rebuild the net as a plain grid {fix}")
+    if prog.datapath.dither:
+        raise ValueError(f"{why}, and dithered rounding draws each offset from the cell's index in the whole net, "
+                         f"which a tile does not have; use noise_shaping error_feedback or none, {fix}")
+    if halo is not None and not (isinstance(halo, int) and 1 <= halo <= max(prog.grid)):
+        raise ValueError(f"halo {halo!r}: expected a whole number of cells from 1 to {max(prog.grid)} "
+                         "(one per step of a round; 3 x 3 taps)")
+    rules = (bnd["rows"], bnd["cols"])
+    ks = range(halo, halo + 1) if halo is not None else range(1, K_MAX + 1)
+    cands = sorted(_candidates(prog, ma, memory, rules, ks))
+    best, built = None, 0
+    for _, k, nr, nc in cands:
+        p = _build(prog, ma, memory, rules, k, nr, nc, need)
+        if p is None:
+            continue
+        built += 1
+        if best is None or p.cycles_per_step < best.cycles_per_step:
+            best = p
+        if built == EXACT_CANDIDATES:
+            break
+    if best is None:
+        raise ValueError(f"{why}, and no window of the {prog.n_layers}-layer net fits these memories with a halo of "
+                         f"{ks[0]} to {ks[-1]} cells; use a chip with larger memories (its YAML's memory section)")
+    return best
+
+
+# ------------------------------------------------------------------------------------- run engines
+
+class _Tiled:
+    """What both tiled engines share: the plan, the per-tile engines, loads and traces per tile."""
+
+    def __init__(self, plan_: TilePlan, engine_of: Callable[[Program], object]) -> None:
+        self.plan = plan_
+        self.prog = plan_.prog
+        self.engines = [engine_of(t.prog) for t in plan_.tiles]
+        self.rounds = 0                 # rounds run
+        self.words = 0                  # host-bus words of their loads and write-backs
+        self._round_words = sum(t.words_in + t.words_out for t in plan_.tiles)
+
+    def report(self) -> dict:
+        """The plan's summary plus what the run moved: rounds and host-bus words (templates
+        loaded once included)."""
+        out = self.plan.summary()
+        out.update(rounds=self.rounds, transfer_words_total=self.words + self.plan.setup_words)
+        return out
+
+    def _book_round(self) -> None:
+        self.rounds += 1
+        self.words += self._round_words
+
+    def _loads(self, tile: Tile, lc: np.ndarray, lw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The loads of ``lc`` (global cells) that act on the tile's window, in window indices."""
+        loc = tile.local(lc) if lc.size else lc
+        hit = loc >= 0
+        return loc[hit], np.ascontiguousarray(lw[:, hit])
+
+    @staticmethod
+    def _trace_rows(k0: int, a: int, b: int, every: int) -> tuple[np.ndarray, np.ndarray]:
+        """(rows of the call's trace, steps into the round after which they are taken) of round [a, b)."""
+        if every <= 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        s = np.arange(a + 1, b + 1)
+        s = s[(s - k0) % every == 0]
+        return (s - k0) // every - 1, s - a - 1
+
+    def _traced(self, tile: Tile, tc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(positions in ``tc``, window indices) of the traced cells this tile owns."""
+        if not tc.size:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        loc = tile.local(tc)
+        mine = np.isin(loc, tile.own)
+        return np.flatnonzero(mine), loc[mine]
+
+
+class TiledModel(_Tiled):
+    """The fixed-point model of a tiled program: ``engine_of(window program)`` (the fixed level's
+    back end) runs each tile; the interface and the words of ``FixedModel``."""
+
+    def left_out(self) -> list[str]:
+        """What the run leaves out: the back ends' lists of the largest tile."""
+        return self.engines[0].left_out()
+
+    def initial(self, x0: np.ndarray | None = None, w0: np.ndarray | None = None) -> FixedState:
+        """State words of the whole grid at rest (zeros) or given raw words."""
+        L, n = self.prog.n_layers, self.prog.n_cells
+        x = np.zeros((L, n), np.int64) if x0 is None else np.array(x0, dtype=np.int64).reshape(L, n)
+        w = np.zeros((L, n), np.int64) if w0 is None else np.array(w0, dtype=np.int64).reshape(L, n)
+        return FixedState(x, w, 0, np.zeros(n, np.int64), [], e=np.zeros((2, L, n), np.int64))
+
+    def advance(self, state: FixedState, steps: int, load_cells: np.ndarray | None = None,
+                load_words: np.ndarray | None = None, trace_every: int = 0,
+                trace_cells: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Run ``steps`` steps in place, round by round, tile by tile (``FixedModel.advance``'s
+        interface). A round's events are booked on its last step (per cell they are exact)."""
+        L, k0 = self.prog.n_layers, state.steps
+        lc, lw = load_arrays(load_cells, load_words, steps, L, self.prog.n_cells)
+        tc, tu, tw = trace_buffers(trace_cells, trace_every, steps, L)
+        ev = np.zeros(steps, np.int64)
+        for a, b in self.plan.rounds(k0, steps):
+            self._book_round()
+            old = (state.x.copy(), state.w.copy(), state.e.copy())
+            rows, at = self._trace_rows(k0, a, b, trace_every)
+            for tile, eng in zip(self.plan.tiles, self.engines):
+                c = tile.cells
+                st = FixedState(old[0][:, c], old[1][:, c], a, np.zeros(c.size, np.int64), None,
+                                e=old[2][:, :, c])
+                llc, llw = self._loads(tile, lc, lw[a - k0:b - k0])
+                pos, loc = self._traced(tile, tc)
+                ru, rw_ = eng.advance(st, b - a, llc, llw, 1 if rows.size and pos.size else 0, loc)
+                own, owned = tile.own, tile.owned
+                state.x[:, owned] = st.x[:, own]
+                state.w[:, owned] = st.w[:, own]
+                state.e[:, :, owned] = st.e[:, :, own]
+                got = st.events_per_cell[own]
+                state.events_per_cell[owned] += got
+                ev[b - k0 - 1] += int(got.sum())
+                if rows.size and pos.size:
+                    tu[rows[:, None], :, pos[None, :]] = np.moveaxis(ru[at][:, :, :], 1, 2)
+                    tw[rows[:, None], :, pos[None, :]] = np.moveaxis(rw_[at][:, :, :], 1, 2)
+        state.book(steps, ev)
+        return tu, tw
+
+
+class TiledCycleModel(_Tiled):
+    """The cycle model of a tiled program: one ``CycleModel`` per tile on the chip's
+    micro-architecture; per step, the records of every tile's step summed, the round's loads on
+    its first step and its write-backs on its last (``host_io``, ``host_words`` and ``total``)."""
+
+    def __init__(self, plan_: TilePlan) -> None:
+        super().__init__(plan_, lambda p: CycleModel(p, plan_.ma))
+        self.ma = plan_.ma
+
+    def initial(self, x0: np.ndarray | None = None, w0: np.ndarray | None = None) -> CycleState:
+        """Chip state of the whole grid at rest or from raw words."""
+        return CycleModel.initial(self, x0, w0)
+
+    def pruning_report(self, state: CycleState | None = None) -> dict:
+        """The pruning report of the untiled program (``CycleModel.pruning_report``)."""
+        return CycleModel(self.prog, self.ma).pruning_report(state)
+
+    def interpret(self, *args, **kwargs) -> CycleTrace:
+        """Not for tiled programs (the stepped interpreter runs one untiled array)."""
+        raise ValueError("the stepped interpreter runs untiled programs; this one runs in tiles: use the "
+                         "compiled path")
+
+    def advance(self, state: CycleState, steps: int, load_cells: np.ndarray | None = None,
+                load_words: np.ndarray | None = None, record_states: bool = False, trace_every: int = 0,
+                trace_cells: np.ndarray | None = None) -> CycleTrace:
+        """Run ``steps`` steps in place, round by round, tile by tile (``CycleModel.advance``'s
+        interface without ``record_states``). A tile's input memory starts each round empty, so the
+        host writes its force words on the round's first step (then whenever they change)."""
+        if record_states:
+            raise ValueError("record_states: a tiled run keeps the whole state only between rounds")
+        L, n, k0, ma = self.prog.n_layers, self.prog.n_cells, state.steps, self.ma
+        lc, lw = load_arrays(load_cells, load_words, steps, L, n)
+        tc, tu, tw = trace_buffers(trace_cells, trace_every, steps, L)
+        rec = np.zeros((steps, len(FIELDS)), np.int64)
+        for a, b in self.plan.rounds(k0, steps):
+            self._book_round()
+            old = (state.x.copy(), state.w.copy(), state.e.copy())
+            rows, at = self._trace_rows(k0, a, b, trace_every)
+            for tile, cm in zip(self.plan.tiles, self.engines):
+                c = tile.cells
+                st = CycleState(old[0][:, c], old[1][:, c], np.zeros((L, c.size), np.int64), None, a,
+                                np.zeros(c.size, np.int64), [], old[2][:, :, c])
+                llc, llw = self._loads(tile, lc, lw[a - k0:b - k0])
+                pos, loc = self._traced(tile, tc)
+                tr = cm.advance(st, b - a, llc, llw, trace_every=1 if rows.size and pos.size else 0, trace_cells=loc)
+                own, owned = tile.own, tile.owned
+                state.x[:, owned] = st.x[:, own]
+                state.w[:, owned] = st.w[:, own]
+                state.e[:, :, owned] = st.e[:, :, own]
+                got = st.events_per_cell[own]
+                state.events_per_cell[owned] += got
+                part = tr.rec.copy()
+                part[:, _E] = 0
+                part[-1, _E] = int(got.sum())
+                load, back = bus_cycles(ma, tile.words_in), bus_cycles(ma, tile.words_out)
+                part[0, [_H, _T]] += load
+                part[-1, [_H, _T]] += back
+                part[0, _W] += tile.words_in
+                part[-1, _W] += tile.words_out
+                rec[a - k0:b - k0] += part
+                if rows.size and pos.size:
+                    tu[rows[:, None], :, pos[None, :]] = np.moveaxis(tr.trace_u[at], 1, 2)
+                    tw[rows[:, None], :, pos[None, :]] = np.moveaxis(tr.trace_w[at], 1, 2)
+        state.steps += steps
+        state.events_per_step.extend(rec[:, _E].tolist())
+        return CycleTrace(rec, ma.clock_hz, ma.pes, ma.multipliers_per_pe, None, None, tu, tw)
