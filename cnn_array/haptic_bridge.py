@@ -22,6 +22,13 @@ fig3-ellipsoid, docs/performance.md), general meshes on the CSR back end.
 Each stage is cycles / ``clock_hz``; host_to_chip + compute equals the sum of the closed-form step
 cycles of the tick's steps (the first step carries HOST_IN).
 
+A program larger than the chip's memories (``memory``, the chip YAML's section) runs in tiles
+(``cnn_array.tiling``): the tick's steps are rounds of k (the last one shorter; a round never
+crosses a tick, whose end needs the whole state), and every round loads and writes back every tile
+over the host bus. Then chip compute = the rounds' closed-form cycles (loads, steps, write-backs),
+host-to-chip = one force write per round, and read-back = 0: after the last write-back the
+whole state is on the host (docs/tiling.md).
+
 Also here: ``coupling_growth`` / ``largest_stable_coupling`` (the model side of the coupling: the
 held coupling force on a light cell can drive the chip model unstable far below Colgate's device
 bound), ``EllipsoidFamily`` (ellipsoid nets of growing size for ``haptics.latency.largest_net``), and
@@ -42,10 +49,12 @@ from cnn_array import levels
 from cnn_array.chips import Chip, load_chip
 from cnn_array.driver import Checks, Driver, growth_limit
 from cnn_array.loads import Loads
-from cnn_array.microarch import MicroArch, readback_cycles, step_cycles
+from cnn_array.microarch import MicroArch, bus_cycles, readback_cycles, step_cycles
 from cnn_array.problem import build_template, deformation_problem, program_problem
 from cnn_array.scene import Scene, load_scene
+from cnn_array.memory import ChipMemory
 from cnn_array.stability import check_stability, omega_max, stable_step
+from cnn_array.tiling import plan as tile_plan
 from haptics.interface import ModelState
 from haptics.latency import ChipTiming, NetSizeResult, largest_net
 from haptics.trajectories import ProfileTrajectory, Segment
@@ -283,12 +292,20 @@ def readback_words(prog: Program, readback: str = "state") -> int:
 
 
 def chip_timing(prog: Program, ma: MicroArch, steps_per_tick: int, loads: int = 1, readback: str = "state",
-                name: str = "chip") -> ChipTiming:
+                name: str = "chip", memory: ChipMemory | None = None) -> ChipTiming:
     """Chip stages of one tick (s) from the closed-form cycle model: force words written once
-    (``loads`` x L words), ``steps_per_tick`` steps, and the ``readback`` words (see module doc)."""
+    (``loads`` x L words), ``steps_per_tick`` steps, and the ``readback`` words; with the chip's
+    ``memory``, tiled when the program does not fit it (see module doc)."""
     if steps_per_tick < 1 or loads < 0:
         raise ValueError(f"chip_timing: steps_per_tick must be >= 1 and loads >= 0, got {steps_per_tick}, {loads}")
     clk = ma.clock_hz
+    readback_words(prog, readback)                       # validates readback
+    plan = tile_plan(prog, ma, memory, chip=name)
+    if plan is not None:
+        rounds = plan.rounds(0, steps_per_tick)
+        host = len(rounds) * bus_cycles(ma, loads * prog.n_layers)
+        compute = sum(plan.round_cycles(b - a) for a, b in rounds)
+        return ChipTiming(host / clk, compute / clk, 0.0, name)
     host = step_cycles(prog, ma, force_words=loads * prog.n_layers).host_io
     per_step = step_cycles(prog, ma).total
     back = readback_cycles(ma, readback_words(prog, readback))
@@ -296,8 +313,9 @@ def chip_timing(prog: Program, ma: MicroArch, steps_per_tick: int, loads: int = 
 
 
 def model_timing(model: ChipDeformationModel, chip: Chip, dt: float, readback: str = "state") -> ChipTiming:
-    """``chip_timing`` of a bridge model's program on ``chip`` for a tick of ``dt`` s, one contact cell."""
-    return chip_timing(model.prog, digital_microarch(chip), model.steps_for(dt), 1, readback, chip.name)
+    """``chip_timing`` of a bridge model's program on ``chip`` (its memories too) for a tick of ``dt`` s,
+    one contact cell."""
+    return chip_timing(model.prog, digital_microarch(chip), model.steps_for(dt), 1, readback, chip.name, chip.memory)
 
 
 # ---------------------------------------------------------------------------------- scaling curve
@@ -305,7 +323,8 @@ def model_timing(model: ChipDeformationModel, chip: Chip, dt: float, readback: s
 @dataclass(frozen=True)
 class NetPoint:
     """One size of the scaling curve: ``side`` (rows = cols), chip step ``h_s`` and the net's stable
-    bound (s), chip steps per tick, cycles per step, and the chip timing of the tick."""
+    bound (s), chip steps per tick, cycles per step (of full rounds when tiled), the chip timing
+    of the tick and the tiles it runs in (1: it fits the chip's memories)."""
 
     side: int
     h_s: float
@@ -313,6 +332,7 @@ class NetPoint:
     steps_per_tick: int
     cycles_per_step: int
     timing: ChipTiming
+    tiles: int = 1
 
 
 class EllipsoidFamily:
@@ -369,8 +389,12 @@ class EllipsoidFamily:
         ma = digital_microarch(chip)
         k = self.steps(side, h_policy)
         prog = self._program(side, chip_name, k)
-        timing = chip_timing(prog, ma, k, 1, readback, f"{chip.name} {side}x{side}")
-        return NetPoint(side, prog.h, self.h_stable(side), k, step_cycles(prog, ma).total, timing)
+        name = f"{chip.name} {side}x{side}"
+        timing = chip_timing(prog, ma, k, 1, readback, name, chip.memory)
+        plan = tile_plan(prog, ma, chip.memory, chip=name)
+        if plan is None:
+            return NetPoint(side, prog.h, self.h_stable(side), k, step_cycles(prog, ma).total, timing)
+        return NetPoint(side, prog.h, self.h_stable(side), k, round(plan.cycles_per_step), timing, len(plan.tiles))
 
     def largest(self, chip_name: str, device, host_times, sides, h_policy: str = "stable",
                 readback: str = "state") -> NetSizeResult:
