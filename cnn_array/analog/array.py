@@ -204,7 +204,8 @@ class AnalogArray:
         m, n = x.shape
         if m > p.rows or n > p.cols:
             raise ValueError(f"image {m} x {n} does not fit the {p.rows} x {p.cols} array of "
-                             f"{p.name}; tile it or use a smaller image")
+                             f"{p.name}; run it window by window (cnn_array.analog.tiling.TiledArray, as the "
+                             "analog level does) or use a smaller image")
         x = np.clip(x, -p.state_rail, p.state_rail)
         g = np.full((m, n), prog["z"]) + self.offset[:m, :n]
         if uses_u:
