@@ -172,11 +172,15 @@ def write_results(res: RunResult, out: Path, compare: dict | None = None) -> lis
     target = result_target(out, bool(res.stopped))
     vcd = res.report.get("cycles", {}).get("vcd", {}).get("file")
     carry = (Path(vcd).name,) if vcd and Path(vcd).resolve().parent == target.resolve() else ()
+    report = json.loads(json.dumps(res.report, default=str))
+    tiling = report.pop("tiling", None)
     summary = {"schema_version": RESULT_SCHEMA, "status": "stopped" if res.stopped else "complete",
                "scene": scene_summary(sc), "model": res.model, "steps": res.steps,
                "wall_time_s": res.wall_s, "saturation_events": res.saturation_events,
                "warnings": list(res.report.get("warnings", [])), "versions": versions(),
-               "report": json.loads(json.dumps(res.report, default=str))}
+               "report": report}
+    if tiling is not None:                   # a run that did not need tiling has no such key
+        summary["tiling"] = tiling
     if res.steady is not None:
         summary["steady_state"] = res.steady
     if compare:
@@ -268,6 +272,7 @@ def _report_md(res: RunResult, summary: dict, png: str) -> str:
                   f"relative {pr['coef_max_rel_error']:.3e}",
                   f"- taps: {pr['active_taps']} active of {pr['slot_taps']} slots; {pr['dead_taps']} dead "
                   f"(rounded to zero), {pr['saturated_taps']} saturated"]
+    lines += _tiling_md(res.report.get("tiling"))
     lines += ["", "## Left out (not computed: the scene does not need it)"] + \
         [f"- {x}" for x in res.report.get("left_out", [])]
     cmp_ = summary.get("compare")
@@ -278,6 +283,37 @@ def _report_md(res: RunResult, summary: dict, png: str) -> str:
                 lines.append(f"| {k} | {cmp_[k]['max_abs']:.3e} | {cmp_[k]['rel_l2']:.3e} |")
     lines += ["", f"![result]({png})", ""]
     return "\n".join(lines)
+
+
+def _tiling_md(t: dict | None) -> list[str]:
+    """The report.md section of a tiled run (docs/tiling.md); none for an untiled one."""
+    if not t:
+        return []
+    if "border_diff_pixels" in t:          # an image larger than the analog array
+        far = t["border_diff_max_seam_distance"]
+        return ["", "## Tiling (image larger than the array)",
+                f"- tiled: {t['tiles']} windows ({t['split'][0]} x {t['split'][1]}) of the {t['array'][0]} x "
+                f"{t['array'][1]} array for the {t['image'][0]} x {t['image'][1]} image, halo {t['halo']} pixels "
+                f"requested, {t['halo_min_achieved']} achieved at the closest seam",
+                f"- host transfers: {t['bytes_in']} bytes in, {t['bytes_out']} bytes out; latency "
+                f"{t['latency_s'] * 1e6:.1f} us (template loaded once, every window loaded, settled and read)",
+                f"- tile-border effect: {t['border_diff_pixels']} pixels differ (max |dy| {t['border_diff_max_abs']:.3g}"
+                + (f", up to {far} pixels from a seam" if far is not None else "") + f"); {t['border_reference']}"]
+    lines = ["", "## Tiling (net larger than the chip's memories)",
+             f"- tiled: {t['tiles']} tiles ({t['split'][0]} x {t['split'][1]}), largest window {t['tile_max'][0]} x "
+             f"{t['tile_max'][1]} cells, halo {t['halo']} cells = {t['steps_per_round']} steps per round; untiled it "
+             f"needs {'; '.join(t['exceeds'])}",
+             f"- host transfers: {t['transfer_words_per_round']['in']} words in and "
+             f"{t['transfer_words_per_round']['out']} out per round = {t['transfer_words_per_step']:.1f} words per step "
+             f"(templates {'resident, loaded once' if t['templates_resident'] else 'reloaded every round'})",
+             f"- cycles per step: {t['cycles_per_step']:.1f} tiled against {t['untiled_cycles_per_step']} untiled "
+             f"(+{t['extra_cycles_per_step']:.1f}, of which {t['transfer_cycles_per_step']:.1f} host bus; "
+             f"{t['redundant_macs_fraction']:.1%} more multiplies for the halos); {t['latency_s_per_step'] * 1e6:.2f} us "
+             "per step"]
+    if "measured_cycles_per_step" in t:
+        lines.append(f"- measured by the cycle model: {t['measured_cycles_per_step']:.1f} cycles per step "
+                     f"({t['measured_transfer_cycles_per_step']:.1f} on the host bus, force writes included)")
+    return lines
 
 
 def error(a: np.ndarray, ref: np.ndarray) -> dict:
