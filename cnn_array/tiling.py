@@ -15,7 +15,8 @@ with a halo of k the owned block is exact after k steps. Every tile of a round r
 at the start of the round (the host keeps the two copies a chip keeps in its two banks), so the
 words after every round, and the words and events of every owned cell, are those of the untiled
 run. The window's program is the whole program's words sliced to the window
-(``window_program``): no re-quantization.
+(``window_program``): no re-quantization. Its edges keep the grid's boundary rules (at a halo
+edge any rule would do), so a space-invariant program keeps its taps in coefficient registers.
 
 The planner (``plan``) tries halos k = 1 .. ``K_MAX`` and tile grids, keeps the ones whose
 largest window fits the memories, estimates cycles per step from the closed form of
@@ -164,7 +165,7 @@ class TilePlan:
 def window_program(prog: Program, rows: np.ndarray, cols: np.ndarray, row_rule: str, col_rule: str) -> Program:
     """The program of the window ``rows`` x ``cols`` (global indices, window order) of grid program
     ``prog``: its words sliced to the window's cells, taps wired by ``grid_table`` with the given
-    boundary rules; a tap that reads outside the window is absent (its coefficient zeroed)."""
+    boundary rules (a tap they make absent gets a zero coefficient)."""
     N = prog.grid[1]
     cells = (np.asarray(rows)[:, None] * N + np.asarray(cols)[None, :]).ravel()
     nbr = grid_table(len(rows), len(cols), row_rule, col_rule)
@@ -250,22 +251,15 @@ class _Search:
 
     N: int
     wrap: tuple[bool, bool]
-    words: dict                      # streamed? -> cell_words
-    cycles: dict                     # streamed? -> cycles of one cell update, all layers
-    sv: bool                         # the whole program is space-variant
-    layers: int
+    costs: _Costs
     ma: MicroArch
     mem: ChipMemory
 
-    def cost(self, k: int, nr: int, ra: tuple, nc: int) -> float | None:
-        """Estimated cycles per step of the split (nr, nc) with halo k (None: does not fit)."""
+    def cost(self, k: int, ra: tuple, nc: int) -> float | None:
+        """Estimated cycles per step of the split with row windows ``ra`` and ``nc`` tile columns
+        with halo k (None: does not fit)."""
         ca = _axis(self.N, nc, k, self.wrap[1])
-        if ca is None:
-            return None
-        # a split wrapped axis gets open window edges, which can make a space-invariant program
-        # space-variant to the chip (docs/microarch.md): estimate it streamed
-        sv = self.sv or (self.wrap[0] and nr > 1) or (self.wrap[1] and nc > 1)
-        return _estimate(_Costs(self.words[sv], self.cycles[sv], self.layers), self.ma, self.mem, ra, ca, k)
+        return None if ca is None else _estimate(self.costs, self.ma, self.mem, ra, ca, k)
 
 
 def _candidates(prog: Program, ma: MicroArch, mem: ChipMemory, rules: tuple[str, str],
@@ -275,24 +269,24 @@ def _candidates(prog: Program, ma: MicroArch, mem: ChipMemory, rules: tuple[str,
     M, N = prog.grid
     T = active_taps(prog)
     issue = -(-T // ma.multipliers_per_pe)
-    se = _Search(N, (rules[0] == "wrap", rules[1] == "wrap"), {sv: cell_words(prog, sv) for sv in (False, True)},
-                 {False: int(issue.sum()), True: int(np.maximum(issue, -(-T // ma.template_words_per_cycle)).sum())},
-                 space_variant(prog), prog.n_layers, ma, mem)
+    cyc = np.maximum(issue, -(-T // ma.template_words_per_cycle)) if space_variant(prog) else issue
+    se = _Search(N, (rules[0] == "wrap", rules[1] == "wrap"), _Costs(cell_words(prog), int(cyc.sum()), prog.n_layers),
+                 ma, mem)
     out = []
     for k in ks:
         for nr in range(1, M + 1):
             ra = _axis(M, nr, k, se.wrap[0])
             if ra is None:
                 continue
-            nc, est = 1, se.cost(k, nr, ra, 1)
+            nc, est = 1, se.cost(k, ra, 1)
             if est is None:                     # fits(nc) is monotone for nc >= 2: bisect
                 lo, hi = 2, N
-                if hi < lo or se.cost(k, nr, ra, hi) is None:
+                if hi < lo or se.cost(k, ra, hi) is None:
                     continue
                 while lo < hi:
                     mid = (lo + hi) // 2
-                    lo, hi = (lo, mid) if se.cost(k, nr, ra, mid) is not None else (mid + 1, hi)
-                nc, est = lo, se.cost(k, nr, ra, lo)
+                    lo, hi = (lo, mid) if se.cost(k, ra, mid) is not None else (mid + 1, hi)
+                nc, est = lo, se.cost(k, ra, lo)
             out.append((est, k, nr, nc))
             if nc == 1:
                 break                           # more row tiles only add halo
@@ -304,9 +298,7 @@ def _build(prog: Program, ma: MicroArch, mem: ChipMemory, rules: tuple[str, str]
     """The exact plan of one split, or None if one of its windows does not fit the memories."""
     M, N = prog.grid
     wrap = tuple(r == "wrap" for r in rules)
-    # a split wrapped axis: the window edges are halo (any rule does; open); else the grid's rule
-    rr = "open" if wrap[0] and nr > 1 else rules[0]
-    cr = "open" if wrap[1] and nc > 1 else rules[1]
+    rr, cr = rules          # at a halo edge any rule does (only the outer ring reads past it): the grid's own
     shells = []
     for ri, rm in _windows(M, nr, k, wrap[0]):
         for ci, cm in _windows(N, nc, k, wrap[1]):
@@ -434,8 +426,8 @@ class TiledModel(_Tiled):
     back end) runs each tile; the interface and the words of ``FixedModel``."""
 
     def left_out(self) -> list[str]:
-        """What the run leaves out: the back ends' lists of the largest tile."""
-        return self.engines[0].left_out()
+        """What the run leaves out: the back ends' lists of every tile, each line once."""
+        return list(dict.fromkeys(f"tiles: {line}" for eng in self.engines for line in eng.left_out()))
 
     def initial(self, x0: np.ndarray | None = None, w0: np.ndarray | None = None) -> FixedState:
         """State words of the whole grid at rest (zeros) or given raw words."""

@@ -138,6 +138,15 @@ module cnn_pe (
     localparam integer TCL = (SV != 0 || HAS_INPUT != 0) ? 1 : 0;  // lane ROMs hold every cell
     localparam integer NRU = cnn_max(G, HW);    // u copies read by the lanes and the halo sender
     localparam integer MAW = cnn_abits(MEM);
+    localparam integer NGW = cnn_abits(NG);
+    localparam integer TIW = cnn_abits(NTAP);
+    localparam integer HXW = cnn_abits(HALO);
+    localparam integer HBW = cnn_abits(2 * HALO + 2 * HW);
+    // accumulator and adder-tree width: T_p <= TMAX exact CB x OPW-bit products shifted by at most
+    // max(SH_U, SH_W), plus the bias word, cannot overflow it (the cast stage sees the exact sum)
+    localparam integer SHM = cnn_max(SH_U, SH_W);
+    localparam integer AW0 = cnn_max(CB + OPW - 2 + SHM, (HAS_BIAS != 0) ? AB - 1 + SH_U : 0) + cnn_clog2(TMAX) + 3;
+    localparam integer AW = (AW0 < 64) ? AW0 : 64;
 
     input wire clk;
     input wire rst;
@@ -232,8 +241,9 @@ module cnn_pe (
     reg [RWB-1:0] ini_r, ini_r_d;
     reg [CLWB-1:0] ini_cl, ini_cl_d;
     reg ini_run, ini_v_d, ini_last_d;
-    reg [31:0] ini_g, ini_g_d;                  // layer * NG + group of the register load
-    reg ini_tv_d;
+    reg [LWB-1:0] ini_p, ini_p_d;               // layer and group of the register load
+    reg [NGW-1:0] ini_j, ini_j_d;
+    reg ini_tv, ini_tv_d;
     reg ini_live_done, ini_tap_done;
     assign init_done = ini_live_done & ini_tap_done;
     wire [31:0] ini_r32 = {{(32-RWB){1'b0}}, ini_r};
@@ -278,34 +288,48 @@ module cnn_pe (
         end
     end
 
-    reg [31:0] ini_ti [0:G-1];                  // coefficient register of lane g's word
+    reg [TIW-1:0] ini_ti [0:G-1];               // coefficient register of lane g's word
     reg ini_ok [0:G-1];                         // the word is a tap of the list (not past it)
     reg ini_cf [0:G-1];                         // ... and a coefficient (self or template tap)
     reg [31:0] ini_ent;
+    reg [31:0] ini_t;
     integer gi;
     always @* begin
         for (gi = 0; gi < G; gi = gi + 1) begin
-            ini_ok[gi] = (ini_g_d % NG) * G + gi < TMAX;
-            ini_ti[gi] = ini_ok[gi] ? (ini_g_d / NG) * TMAX + (ini_g_d % NG) * G + gi : 32'd0;
+            ini_t = {{(32-NGW){1'b0}}, ini_j_d} * G + gi;
+            ini_ok[gi] = ini_t < TMAX;
+            ini_t = {{(32-LWB){1'b0}}, ini_p_d} * TMAX + ini_t;
+            ini_ti[gi] = ini_ok[gi] ? ini_t[TIW-1:0] : {TIW{1'b0}};
             ini_ent = taps[ini_ti[gi]];
             ini_cf[gi] = (ini_ent[1:0] == 2'd1) || (ini_ent[1:0] == 2'd3);
         end
     end
     always @(posedge clk) begin
         if (rst) begin
-            ini_g <= 32'd0;
+            ini_p <= {LWB{1'b0}};
+            ini_j <= {NGW{1'b0}};
+            ini_tv <= 1'b1;
             ini_tv_d <= 1'b0;
             ini_tap_done <= (SV != 0);          // streamed coefficients need no registers
         end else if (!ini_tap_done) begin
-            ini_tv_d <= (ini_g < L * NG);
-            ini_g_d <= ini_g;
-            if (ini_g < L * NG)
-                ini_g <= ini_g + 32'd1;
+            ini_tv_d <= ini_tv;
+            ini_p_d <= ini_p;
+            ini_j_d <= ini_j;
+            if (ini_tv) begin
+                if ({{(32-NGW){1'b0}}, ini_j} == NG - 1) begin
+                    ini_j <= {NGW{1'b0}};
+                    ini_p <= ini_p + 1'b1;
+                    if ({{(32-LWB){1'b0}}, ini_p} == L - 1)
+                        ini_tv <= 1'b0;
+                end else begin
+                    ini_j <= ini_j + 1'b1;
+                end
+            end
             if (ini_tv_d) begin
                 for (gi = 0; gi < G; gi = gi + 1)
                     if (ini_ok[gi])
                         creg[ini_ti[gi]] <= ini_cf[gi] ? tm_data[gi*CB +: CB] : {CB{1'b0}};
-                if (ini_g_d == L * NG - 1)
+                if (!ini_tv)
                     ini_tap_done <= 1'b1;
             end
         end
@@ -325,16 +349,16 @@ module cnn_pe (
     wire [31:0] ip32 = {{(32-LWB){1'b0}}, ip};
     wire [31:0] ij32 = {16'd0, ij};
     wire [31:0] nt = {16'd0, ntaps[ip]};
-    wire [31:0] ncyc = (nt + G - 1) / G;        // c_p: issue cycles of this (cell, layer)
     wire issuing = in_comp && (li < nlive);
-    wire last_grp = (ij32 == ncyc - 1);
+    wire last_grp = (ij32 + 1) * G >= nt;       // c_p = ceil(T_p / G) issue cycles per (cell, layer)
     wire last_pe = issuing && last_grp && (ip32 == L - 1)
                    && ({{(32-LVW){1'b0}}, li} + 1 == {{(32-LVW){1'b0}}, nlive});
     wire bk = bank;
 
     // lane ROM word of this issue: (local cell * L + layer) * NG + group (lane g holds the
     // group's tap g); during initialisation the register-load sweep of the first cell
-    wire [31:0] tm_a32 = init_done ? (((TCL != 0) ? cur_r * SW + cur_cl : 0) * L + ip32) * NG + ij32 : ini_g;
+    wire [31:0] tm_a32 = init_done ? (((TCL != 0) ? cur_r * SW + cur_cl : 0) * L + ip32) * NG + ij32
+                                   : {{(32-LWB){1'b0}}, ini_p} * NG + {{(32-NGW){1'b0}}, ini_j};
     assign tm_addr = tm_a32[TAW-1:0];
     assign nb_cell = {G{cur_cell[CWB-1:0]}};
     assign frc_cell = cur_cell[CWB-1:0];
@@ -354,12 +378,14 @@ module cnn_pe (
     wire [31:0] dbg_r32 = {{(32-RWB){1'b0}}, dbg_r};
     wire [31:0] dbg_cl32 = {{(32-CLWB){1'b0}}, dbg_cl};
     reg [31:0] a32;
-    integer g, tidx, ti, q, sl, rr, cc, hw_i, hw_c, hb;
+    reg [31:0] tidx, ti, nr, ncol, hx_i, hb, hw_i, hw_c, q;
+    reg [3:0] sl, slm;
+    reg [1:0] dr, dc;                           // slot row / column, 0..2
+    reg row_lo, row_hi, col_lo, col_hi;
+    integer g;
     always @* begin
         nb_slot_r = {G*4{1'b0}};
         ra = {(NRU+1)*MAW{1'b0}};
-        hw_i = 0;
-        hw_c = 0;
         a32 = 32'd0;
         for (g = 0; g < G; g = g + 1) begin
             tidx = ij32 * G + g;
@@ -369,45 +395,59 @@ module cnn_pe (
             ln_typ[g] = (issuing && tidx < nt) ? ln_ent[g][1:0] : 2'd0;
             nb_slot_r[g*4 +: 4] = ln_ent[g][11:8];
             q = {26'd0, ln_ent[g][7:2]};
-            sl = {28'd0, ln_ent[g][11:8]};
-            rr = cur_r + sl / 3 - 1;
-            cc = cur_c + sl % 3 - 1;
-            ln_prs[g] = 1'b1;
-            if (rr < 0) begin
-                if (BND_R == 1) rr = ROWS - 1; else if (BND_R == 2) rr = 0; else ln_prs[g] = 1'b0;
-            end else if (rr >= ROWS) begin
-                if (BND_R == 1) rr = 0; else if (BND_R == 2) rr = ROWS - 1; else ln_prs[g] = 1'b0;
-            end
-            if (cc < 0) begin
-                if (BND_C == 1) cc = COLS - 1; else if (BND_C == 2) cc = 0; else ln_prs[g] = 1'b0;
-            end else if (cc >= COLS) begin
-                if (BND_C == 1) cc = 0; else if (BND_C == 2) cc = COLS - 1; else ln_prs[g] = 1'b0;
-            end
+            sl = ln_ent[g][11:8];
+            dr = (sl < 4'd3) ? 2'd0 : ((sl < 4'd6) ? 2'd1 : 2'd2);
+            slm = sl - {1'b0, dr, 1'b0} - {2'b00, dr};
+            dc = slm[1:0];                      // sl - 3 dr
+            // neighbour row / column under the boundary rules (open: absent)
+            row_lo = (cur_r == 0) && (dr == 2'd0);
+            row_hi = (cur_r == ROWS - 1) && (dr == 2'd2);
+            col_lo = (cur_c == 0) && (dc == 2'd0);
+            col_hi = (cur_c == COLS - 1) && (dc == 2'd2);
+            ln_prs[g] = !(((row_lo || row_hi) && BND_R == 0) || ((col_lo || col_hi) && BND_C == 0));
+            if (row_lo)
+                nr = (BND_R == 1) ? ROWS - 1 : 0;
+            else if (row_hi)
+                nr = (BND_R == 1) ? 0 : ROWS - 1;
+            else
+                nr = cur_r + {30'd0, dr} - 1;
+            if (col_lo)
+                ncol = (BND_C == 1) ? COLS - 1 : 0;
+            else if (col_hi)
+                ncol = (BND_C == 1) ? 0 : COLS - 1;
+            else
+                ncol = cur_c + {30'd0, dc} - 1;
             if (!ln_prs[g]) begin
-                rr = 0;
-                cc = C0;
+                nr = 0;
+                ncol = C0;
             end
-            if (PES == 1 || (cc >= C0 && cc < C1))
+            if (PES == 1 || ncol - C0 < C1 - C0)  // unsigned: also false left of the stripe
                 ln_loc[g] = 2'd0;
-            else if (cc == (C0 + COLS - 1) % COLS)
+            else if (ncol == (C0 + COLS - 1) % COLS)
                 ln_loc[g] = 2'd1;
             else
                 ln_loc[g] = 2'd2;
-            ln_hv[g] = (ln_loc[g] == 2'd1) ? hl[q * ROWS + rr] : hr[q * ROWS + rr];
-            ln_cr[g] = creg[ln_ti[g]];
+            hx_i = q * ROWS + nr;
+            ln_hv[g] = (ln_loc[g] == 2'd1) ? hl[hx_i[HXW-1:0]] : hr[hx_i[HXW-1:0]];
+            if (SV == 0)
+                ln_cr[g] = creg[ln_ti[g]];
+            else
+                ln_cr[g] = {CB{1'b0}};
             if (issuing && ln_loc[g] == 2'd0) begin
-                a32 = maddr(bk ? 1 : 0, q, rr, cc - C0);
+                a32 = maddr(bk ? 1 : 0, q, nr, ncol - C0);
                 ra[g*MAW +: MAW] = a32[MAW-1:0];
             end
         end
         // idle lanes: the halo sender's words of the next cycle (HALO starts at word 0)
-        hb = in_halo ? halo_base + HW : 0;
+        hb = in_halo ? {{(32-HBW){1'b0}}, halo_base[HBW-1:0]} + HW : 0;
+        hw_i = 0;
+        hw_c = 0;
         for (g = 0; g < NRU; g = g + 1) begin
             if (g < HW && !(issuing && g < G)) begin
                 hw_i = hb + g;
                 hw_c = (hw_i < HALO) ? 0 : SW - 1;
                 hw_i = (hw_i < HALO) ? hw_i : ((hw_i < 2 * HALO) ? hw_i - HALO : 0);
-                a32 = maddr(bk ? 1 : 0, hw_i / ROWS, hw_i % ROWS, hw_c);
+                a32 = ((bk ? HALO : 0) + hw_i) * SW + hw_c;   // maddr(bank, layer, row, column)
                 ra[g*MAW +: MAW] = a32[MAW-1:0];
             end
         end
@@ -496,30 +536,27 @@ module cnn_pe (
     end
 
     // operands: template taps read u_q (x_q -> y) of the neighbour under the boundary rules
-    localparam signed [63:0] ONE = 64'sd1 <<< SF;
-    wire signed [63:0] own_u = sx_s(urd[NRU*SB +: SB]);
-    wire signed [63:0] own_w = sx_v(wrd);
-    wire signed [63:0] frc = (HAS_INPUT != 0) ? sx_s(frc_data) : 64'sd0;
+    localparam signed [SB:0] ONE = 1 <<< SF;
+    wire signed [OPW-1:0] own_u = {{(OPW-SB+1){urd[NRU*SB+SB-1]}}, urd[NRU*SB +: SB-1]};
+    wire signed [OPW-1:0] own_w = {{(OPW-VB+1){wrd[VB-1]}}, wrd[VB-2:0]};
+    wire signed [OPW-1:0] frc = (HAS_INPUT != 0) ? {{(OPW-SB+1){frc_data[SB-1]}}, frc_data[SB-2:0]} : {OPW{1'b0}};
     reg signed [CB-1:0] s2_coef [0:K-1];
-    reg signed [63:0] s2_op [0:K-1];
+    reg signed [OPW-1:0] s2_op [0:K-1];
     reg s2_shw [0:K-1];
-    reg signed [63:0] opv;
-    reg signed [63:0] prod [0:K-1];
-    reg [CB+OPW-1:0] pn;
-    reg [OPW-1:0] opn;
+    reg signed [SB:0] opv;
     integer h1;
     always @* begin
         for (h1 = 0; h1 < K; h1 = h1 + 1) begin
             s2_coef[h1] = {CB{1'b0}};
-            s2_op[h1] = 64'sd0;
+            s2_op[h1] = {OPW{1'b0}};
             s2_shw[h1] = 1'b0;
         end
         for (h1 = 0; h1 < G; h1 = h1 + 1) begin
-            opv = (s2_loc[h1] == 2'd0) ? sx_s(urd[h1*SB +: SB]) : sx_s(s2_hv[h1]);
+            opv = (s2_loc[h1] == 2'd0) ? {urd[h1*SB+SB-1], urd[h1*SB +: SB]} : {s2_hv[h1][SB-1], s2_hv[h1]};
             if (KIND == 2)                      // Chua-Yang output y = clip(x, -1, 1)
                 opv = (opv > ONE) ? ONE : ((opv < -ONE) ? -ONE : opv);
             if (!s2_prs[h1] || (HAS_NBR != 0 && !nb_present[h1]))
-                opv = 64'sd0;
+                opv = {(SB+1){1'b0}};
             case (s2_typ[h1])
                 2'd1: begin                     // self tap: d_i w (2nd order) / c_self x
                     s2_coef[h1] = (SV != 0) ? tm_data[h1*CB +: CB] : s2_cr[h1];
@@ -532,24 +569,30 @@ module cnn_pe (
                 end
                 2'd3: begin                     // template tap c[p,q,i,s] u_q[nbr(i,s)]
                     s2_coef[h1] = (SV != 0) ? tm_data[h1*CB +: CB] : s2_cr[h1];
-                    s2_op[h1] = opv;
+                    s2_op[h1] = {{(OPW-SB){opv[SB]}}, opv[SB-1:0]};
                 end
                 default: ;
             endcase
         end
-        // K exact CB x OPW-bit products, aligned to the accumulator binary point in 64 bits
-        for (h1 = 0; h1 < K; h1 = h1 + 1) begin
-            opn = s2_op[h1][OPW-1:0];
-            pn = {{OPW{s2_coef[h1][CB-1]}}, s2_coef[h1]} * {{CB{opn[OPW-1]}}, opn};
-            prod[h1] = {{(64-CB-OPW){pn[CB+OPW-1]}}, pn};
-            prod[h1] = s2_shw[h1] ? (prod[h1] <<< SH_W) : (prod[h1] <<< SH_U);
-        end
     end
+
+    // K exact signed CB x OPW-bit products (one hardware multiplier each), aligned to the
+    // accumulator binary point (AW bits)
+    wire [K*AW-1:0] prod;
+    genvar gm;
+    generate
+        for (gm = 0; gm < K; gm = gm + 1) begin : g_mul
+            wire signed [CB+OPW-1:0] mp = $signed({{OPW{s2_coef[gm][CB-1]}}, s2_coef[gm]})
+                                          * $signed({{CB{s2_op[gm][OPW-1]}}, s2_op[gm]});
+            wire signed [AW-1:0] mx = {{(AW-CB-OPW){mp[CB+OPW-1]}}, mp};
+            assign prod[gm*AW +: AW] = s2_shw[gm] ? (mx <<< SH_W) : (mx <<< SH_U);
+        end
+    endgenerate
 
     // ------------------------------------------------------------------ stages 3..2+A: adder tree
     // (the cell's own u and w ride along for the round stage)
     reg [CTW-1:0] lv_ctl [0:A];
-    reg signed [63:0] lv [0:A][0:K-1];
+    reg signed [AW-1:0] lv [0:A][0:K-1];
     reg [SB-1:0] lv_uo [0:A];
     reg [VB-1:0] lv_wo [0:A];
     integer lvl, k4;
@@ -558,14 +601,14 @@ module cnn_pe (
         lv_uo[0] <= urd[NRU*SB +: SB];
         lv_wo[0] <= wrd;
         for (k4 = 0; k4 < K; k4 = k4 + 1)
-            lv[0][k4] <= prod[k4];
+            lv[0][k4] <= prod[k4*AW +: AW];
         for (lvl = 1; lvl <= A; lvl = lvl + 1) begin
             lv_ctl[lvl] <= rst ? {CTW{1'b0}} : lv_ctl[lvl-1];
             lv_uo[lvl] <= lv_uo[lvl-1];
             lv_wo[lvl] <= lv_wo[lvl-1];
             for (k4 = 0; k4 < K; k4 = k4 + 1)
-                lv[lvl][k4] <= ((2 * k4 < K) ? lv[lvl-1][2 * k4] : 64'sd0)
-                             + ((2 * k4 + 1 < K) ? lv[lvl-1][2 * k4 + 1] : 64'sd0);
+                lv[lvl][k4] <= ((2 * k4 < K) ? lv[lvl-1][2 * k4] : {AW{1'b0}})
+                             + ((2 * k4 + 1 < K) ? lv[lvl-1][2 * k4 + 1] : {AW{1'b0}});
         end
     end
 
@@ -590,9 +633,10 @@ module cnn_pe (
     wire [31:0] a_p = {{(32-LWB){1'b0}}, a_ctl[RWB+CLWB +: LWB]};
     wire [31:0] a_r = {{(32-RWB){1'b0}}, a_ctl[CLWB +: RWB]};
     wire [31:0] a_cl = {{(32-CLWB){1'b0}}, a_ctl[0 +: CLWB]};
-    wire signed [63:0] bias_al = (HAS_BIAS != 0) ? ({{(64-AB){bias_data[AB-1]}}, bias_data} <<< SH_U) : 64'sd0;
-    reg signed [63:0] acc;
-    wire signed [63:0] acc_n = (a_f ? bias_al : acc) + lv[A][0];
+    wire signed [63:0] bias64 = (HAS_BIAS != 0) ? ({{(64-AB){bias_data[AB-1]}}, bias_data} <<< SH_U) : 64'sd0;
+    wire signed [AW-1:0] bias_al = bias64[AW-1:0];  // fits: AW counts the bias word
+    reg signed [AW-1:0] acc;
+    wire signed [AW-1:0] acc_n = (a_f ? bias_al : acc) + lv[A][0];
     reg [CTW-1:0] ra_ctl;
     reg signed [63:0] ra_acc;
     reg [SB-1:0] ra_uo;
@@ -601,7 +645,7 @@ module cnn_pe (
         if (a_v)
             acc <= acc_n;
         ra_ctl <= {a_v && a_l && !rst, a_ctl[CTW-2:0]};
-        ra_acc <= acc_n;
+        ra_acc <= {{(64-AW){acc_n[AW-1]}}, acc_n};
         ra_uo <= lv_uo[A];
         ra_wo <= lv_wo[A];
     end
@@ -711,7 +755,7 @@ module cnn_pe (
     end
 
     // bits of the 32-bit index arithmetic above that the narrower fields do not need
-    wire unused = &{1'b0, fix_cell32, tm_a32, b_ctl, ini_ent, a32, cur_cell, b_p32, b_cell32, a_ea, wb_ea, e_wa, st_wa32, ew_new, eu_new,
+    wire unused = &{1'b0, bias64, fix_cell32, tm_a32, b_ctl, ini_ent, a32, hx_i, slm, cur_cell, b_p32, b_cell32, a_ea, wb_ea, e_wa, st_wa32, ew_new, eu_new,
                     r_dix, wb_all, 1'b0};
 endmodule
 

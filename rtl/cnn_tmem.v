@@ -73,7 +73,8 @@ module cnn_tmem (
             localparam integer SW = ((k + 1) * COLS) / P - (k * COLS) / P;
             localparam integer DEPTH = ((TCL != 0) ? ROWS * SW : 1) * L * NG;
             localparam [7:0] K1 = 48 + k / 10, K0 = 48 + k % 10;
-            wire [TAW-1:0] la = ln_addr[k*TAW +: TAW];
+            wire [31:0] la = {{(32-TAW){1'b0}}, ln_addr[k*TAW +: TAW]};
+            wire unused_la = &{1'b0, la, 1'b0};
             for (l = 0; l < G; l = l + 1) begin : g_lane
                 localparam [7:0] G1 = 48 + l / 10, G0 = 48 + l % 10;
                 localparam [8*14-1:0] LANE_FILE = {"tm_p", K1, K0, "_l", G1, G0, ".hex"};
