@@ -308,8 +308,8 @@ def _tiling_md(t: dict | None) -> list[str]:
              f"(templates {'resident, loaded once' if t['templates_resident'] else 'reloaded every round'})",
              f"- cycles per step: {t['cycles_per_step']:.1f} tiled against {t['untiled_cycles_per_step']} untiled "
              f"(+{t['extra_cycles_per_step']:.1f}, of which {t['transfer_cycles_per_step']:.1f} host bus; "
-             f"{t['redundant_macs_fraction']:.1%} more multiplies for the halos); {t['latency_s_per_step'] * 1e6:.2f} us "
-             "per step"]
+             f"{t['macs_vs_untiled']:.2f} x the untiled multiplies, halos recomputed); "
+             f"{t['latency_s_per_step'] * 1e6:.2f} us per step"]
     if "measured_cycles_per_step" in t:
         lines.append(f"- measured by the cycle model: {t['measured_cycles_per_step']:.1f} cycles per step "
                      f"({t['measured_transfer_cycles_per_step']:.1f} on the host bus, force writes included)")

@@ -137,7 +137,9 @@ class TilePlan:
         return self.round_cycles(self.steps_per_round) / self.steps_per_round
 
     def summary(self) -> dict:
-        """The plan and its costs as a JSON-ready dict (words, cycles at the chip clock, seconds)."""
+        """The plan and its costs as a JSON-ready dict (words, cycles at the chip clock, seconds;
+        ``macs_vs_untiled``: multiplies of a round's steps over the untiled ones, above 1 by the
+        halos' recomputation, below 1 where a window's own pruning drops taps the whole net needs)."""
         k, ma = self.steps_per_round, self.ma
         untiled = step_cycles(self.prog, ma).total
         w_in = sum(t.words_in for t in self.tiles)
@@ -157,7 +159,7 @@ class TilePlan:
                 "transfer_words_per_step": (w_in + w_out) / k, "transfer_cycles_per_step": bus / k,
                 "cycles_per_step": cps, "untiled_cycles_per_step": untiled, "extra_cycles_per_step": cps - untiled,
                 "latency_s_per_step": cps / ma.clock_hz,
-                "redundant_macs_fraction": macs / max(step_cycles(self.prog, ma).macs, 1) - 1.0}
+                "macs_vs_untiled": macs / max(step_cycles(self.prog, ma).macs, 1)}
 
 
 # ----------------------------------------------------------------------------------------- windows
