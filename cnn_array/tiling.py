@@ -181,19 +181,15 @@ def window_program(prog: Program, rows: np.ndarray, cols: np.ndarray, row_rule: 
         input_float=prog.input_float[cells], bias_float=prog.bias_float[:, cells], provenance=prov)
 
 
-def _axis(n: int, parts: int, k: int, wrap: bool) -> tuple[np.ndarray, np.ndarray] | None:
+def _axis(n: int, parts: int, k: int, wrap: bool) -> tuple[np.ndarray, np.ndarray]:
     """(window lengths, owned lengths) of ``parts`` tiles along an axis of ``n`` cells with halo
-    ``k``; None when the split is impossible (more parts than cells, or a wrapped window longer
-    than the axis)."""
-    if parts > n:
-        return None
+    ``k`` (a split ``_bound`` allows)."""
     b = (np.arange(parts + 1) * n) // parts
     own = np.diff(b)
     if parts == 1:
         return np.array([n]), own
     if wrap:
-        win = own + 2 * k
-        return (win, own) if win.max() <= n else None
+        return own + 2 * k, own
     return np.minimum(n, b[1:] + k) - np.maximum(0, b[:-1] - k), own
 
 
@@ -215,53 +211,86 @@ def _windows(n: int, parts: int, k: int, wrap: bool) -> list[tuple[np.ndarray, n
 # ----------------------------------------------------------------------------------------- planner
 
 @dataclass(frozen=True)
-class _Costs:
-    """What the estimate of a candidate needs of the program and the chip."""
-
-    words: tuple[int, int, int]      # cell_words with the streaming the tiles will have
-    cell_cycles: int                 # sum over layers of the cycles of one (cell, layer) update
-    layers: int
-
-
-def _estimate(c: _Costs, ma: MicroArch, mem: ChipMemory, rows: tuple, cols: tuple, k: int) -> float | None:
-    """Estimated cycles per step of the split with per-axis (window, owned) lengths ``rows``,
-    ``cols`` and halo ``k`` (every cell live, the whole program's taps), or None if its largest
-    window does not fit the memories."""
-    (rw, ro), (cw, co) = rows, cols
-    P = ma.pes
-    width = -(-cw // P)                                      # widest stripe of each tile column
-    fp = stripe_footprint(c.layers, P, int(rw.max()), int(width.max()), c.words)
-    banked, rem, tmpl = c.words
-    resident = int(rw.sum()) * int(width.sum()) * tmpl <= mem.template_words_per_pe
-    if fp.state > mem.state_words_per_pe or fp.line_buffer > mem.line_buffer_words_per_pe or \
-            not (resident or fp.template <= mem.template_words_per_pe):
-        return None
-    cells = rw[:, None] * cw[None, :]
-    owned = ro[:, None] * co[None, :]
-    w_in = cells * (banked + rem + (0 if resident else tmpl))
-    w_out = owned * (banked + rem)
-    lat, wpc = ma.bus_latency_cycles, ma.bus_words_per_cycle
-    bus = 2 * lat + np.ceil(w_in / wpc) + np.ceil(w_out / wpc)
-    halo = np.ceil(2 * rw * c.layers / ma.halo_words_per_cycle) if P > 1 else np.zeros(rw.shape)
-    step = halo[:, None] + (ma.pipeline_depth - 1) + ma.barrier_cycles + rw[:, None] * width[None, :] * c.cell_cycles
-    return float((bus + k * step).sum()) / k
-
-
-@dataclass(frozen=True)
 class _Search:
-    """The program and chip figures the planner's estimates need (computed once per plan)."""
+    """What the planner's fit checks and estimates need of the program and the chip (once per plan)."""
 
+    M: int
     N: int
     wrap: tuple[bool, bool]
-    costs: _Costs
+    words: tuple[int, int, int]      # cell_words of the program
+    cell_cycles: int                 # cycles of one cell update, all layers
+    layers: int
     ma: MicroArch
     mem: ChipMemory
+    _stats: dict = dataclasses.field(default_factory=dict, repr=False)
 
-    def cost(self, k: int, ra: tuple, nc: int) -> float | None:
-        """Estimated cycles per step of the split with row windows ``ra`` and ``nc`` tile columns
-        with halo k (None: does not fit)."""
-        ca = _axis(self.N, nc, k, self.wrap[1])
-        return None if ca is None else _estimate(self.costs, self.ma, self.mem, ra, ca, k)
+    def stats(self, axis: int, parts: int, k: int) -> tuple[int, int, int, int] | None:
+        """(longest window, sum of the windows, widest stripe, sum of the widest stripes) of
+        ``parts`` tiles along ``axis`` with halo k; None when the split is impossible (more parts
+        than cells, or a wrapped window longer than the axis)."""
+        key = (axis, parts, k)
+        if key not in self._stats:
+            n, wrap = (self.M, self.N)[axis], self.wrap[axis]
+            out = None
+            if parts <= n:
+                win, _ = _axis(n, parts, k, wrap)
+                width = -(-win // self.ma.pes)
+                if win.max() <= n:
+                    out = (int(win.max()), int(win.sum()), int(width.max()), int(width.sum()))
+            self._stats[key] = out
+        return self._stats[key]
+
+    def fits(self, rs: tuple, cs: tuple | None) -> tuple[bool, bool]:
+        """(the state memory and line buffer hold the longest window, its templates fit too: one
+        window's, or every window's at once) for the row and column statistics (``stats``)."""
+        if cs is None:
+            return False, False
+        mem = self.mem
+        fp = stripe_footprint(self.layers, self.ma.pes, rs[0], cs[2], self.words)
+        state = fp.state <= mem.state_words_per_pe and fp.line_buffer <= mem.line_buffer_words_per_pe
+        resident = rs[1] * cs[3] * self.words[2] <= mem.template_words_per_pe
+        return state, state and (resident or fp.template <= mem.template_words_per_pe)
+
+    def columns(self, k: int, rs: tuple) -> int | None:
+        """The fewest tile columns that fit with row statistics ``rs`` and halo k (None: none
+        does). With more columns a window is narrower (its state and templates shrink) and the
+        windows together longer: bisect the state, then the templates."""
+        def ok(nc: int) -> tuple[bool, bool]:
+            return self.fits(rs, self.stats(1, nc, k))
+        if ok(1)[1]:
+            return 1
+        lo, hi = 2, self.N
+        if hi < lo or not ok(hi)[0]:
+            return None
+        while lo < hi:
+            mid = (lo + hi) // 2
+            lo, hi = (lo, mid) if ok(mid)[0] else (mid + 1, hi)
+        if ok(lo)[1]:
+            return lo
+        if not ok(self.N)[1]:
+            return None
+        hi = self.N
+        while lo < hi:
+            mid = (lo + hi) // 2
+            lo, hi = (lo, mid) if ok(mid)[1] else (mid + 1, hi)
+        return lo
+
+    def estimate(self, k: int, nr: int, nc: int) -> float:
+        """Cycles per step of the split (nr, nc) with halo k, every cell live, the whole program's
+        taps: the tiles' loads, k steps (closed form) and write-backs over k."""
+        ma, mem, P = self.ma, self.mem, self.ma.pes
+        (rw, ro), (cw, co) = _axis(self.M, nr, k, self.wrap[0]), _axis(self.N, nc, k, self.wrap[1])
+        banked, rem, tmpl = self.words
+        width = -(-cw // P)                                  # widest stripe of each tile column
+        resident = int(rw.sum()) * int(width.sum()) * tmpl <= mem.template_words_per_pe
+        w_in = rw[:, None] * cw[None, :] * (banked + rem + (0 if resident else tmpl))
+        w_out = ro[:, None] * co[None, :] * (banked + rem)
+        lat, wpc = ma.bus_latency_cycles, ma.bus_words_per_cycle
+        bus = 2 * lat + np.ceil(w_in / wpc) + np.ceil(w_out / wpc)
+        halo = np.ceil(2 * rw * self.layers / ma.halo_words_per_cycle) if P > 1 else np.zeros(rw.shape)
+        step = halo[:, None] + (ma.pipeline_depth - 1) + ma.barrier_cycles + \
+            rw[:, None] * width[None, :] * self.cell_cycles
+        return float((bus + k * step).sum()) / k
 
 
 def _candidates(prog: Program, ma: MicroArch, mem: ChipMemory, rules: tuple[str, str],
@@ -272,24 +301,16 @@ def _candidates(prog: Program, ma: MicroArch, mem: ChipMemory, rules: tuple[str,
     T = active_taps(prog)
     issue = -(-T // ma.multipliers_per_pe)
     cyc = np.maximum(issue, -(-T // ma.template_words_per_cycle)) if space_variant(prog) else issue
-    se = _Search(N, (rules[0] == "wrap", rules[1] == "wrap"), _Costs(cell_words(prog), int(cyc.sum()), prog.n_layers),
+    se = _Search(M, N, (rules[0] == "wrap", rules[1] == "wrap"), cell_words(prog), int(cyc.sum()), prog.n_layers,
                  ma, mem)
     out = []
     for k in ks:
         for nr in range(1, M + 1):
-            ra = _axis(M, nr, k, se.wrap[0])
-            if ra is None:
+            rs = se.stats(0, nr, k)
+            nc = None if rs is None else se.columns(k, rs)
+            if nc is None:
                 continue
-            nc, est = 1, se.cost(k, ra, 1)
-            if est is None:                     # fits(nc) is monotone for nc >= 2: bisect
-                lo, hi = 2, N
-                if hi < lo or se.cost(k, ra, hi) is None:
-                    continue
-                while lo < hi:
-                    mid = (lo + hi) // 2
-                    lo, hi = (lo, mid) if se.cost(k, ra, mid) is not None else (mid + 1, hi)
-                nc, est = lo, se.cost(k, ra, lo)
-            out.append((est, k, nr, nc))
+            out.append((se.estimate(k, nr, nc), k, nr, nc))
             if nc == 1:
                 break                           # more row tiles only add halo
     return out
@@ -305,16 +326,15 @@ def _build(prog: Program, ma: MicroArch, mem: ChipMemory, rules: tuple[str, str]
     for ri, rm in _windows(M, nr, k, wrap[0]):
         for ci, cm in _windows(N, nc, k, wrap[1]):
             tp = window_program(prog, ri, ci, rr, cr)
-            fp = footprint(tp, ma)
-            tw = int((~tp.fixed).sum()) * cell_words(tp)[2]
-            shells.append((ri, ci, np.flatnonzero((rm[:, None] & cm[None, :]).ravel()), tp, fp, tw))
+            words = cell_words(tp)
+            shells.append((ri, ci, np.flatnonzero((rm[:, None] & cm[None, :]).ravel()), tp, footprint(tp, ma),
+                           int((~tp.fixed).sum()) * words[2], words))
     resident = sum(s[4].template for s in shells) <= mem.template_words_per_pe   # every PE, every tile
     tiles = []
-    for ri, ci, own, tp, fp, tw in shells:
+    for ri, ci, own, tp, fp, tw, (banked, rem, _) in shells:
         if fp.state > mem.state_words_per_pe or fp.line_buffer > mem.line_buffer_words_per_pe or \
                 not (resident or fp.template <= mem.template_words_per_pe):
             return None
-        banked, rem, _ = cell_words(tp)
         cells = (ri[:, None] * N + ci[None, :]).ravel()
         tiles.append(Tile(ri, ci, cells, own, tp, fp, tw, cells.size * (banked + rem) + (0 if resident else tw),
                           own.size * (banked + rem), step_cycles(tp, ma), np.argsort(cells)))
