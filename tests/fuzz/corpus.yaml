@@ -30,6 +30,9 @@ chips/coef_cannot_hold_one.yaml: coef
 chips/duplicate_key.yaml: given twice
 chips/empty.yaml: mapping
 chips/kind_bogus.yaml: kind
+chips/memory_unknown_key.yaml: state_words
+chips/memory_without_microarch.yaml: microarch
+chips/memory_words_zero.yaml: state_words_per_pe
 chips/microarch_clock_negative.yaml: clock_hz
 chips/microarch_pes_zero.yaml: pes
 chips/microarch_unknown_key.yaml: cores

@@ -227,6 +227,8 @@ def chips() -> None:
         "microarch_pes_zero": ("pes: 4", "pes: 0", "pes"),
         "microarch_clock_negative": ("clock_hz: 2.0e+8", "clock_hz: -2.0e+8", "clock_hz"),
         "microarch_unknown_key": ("pes: 4", "pes: 4\n  cores: 4", "cores"),
+        "memory_unknown_key": ("state_words_per_pe: 10240", "state_words: 10240", "state_words"),
+        "memory_words_zero": ("state_words_per_pe: 10240", "state_words_per_pe: 0", "state_words_per_pe"),
         "duplicate_key": ("kind: digital", "kind: digital\nkind: digital", "given twice"),
         "not_yaml": ("kind: digital", "kind: [digital", "not valid YAML"),
     }
@@ -236,6 +238,8 @@ def chips() -> None:
     put("chips/empty.yaml", "", "mapping")
     put("chips/analog_without_section.yaml", "name: bare\nkind: analog\ndescription: no analog section\n", "analog")
     put("chips/missing_arithmetic.yaml", "name: bare\nkind: digital\ndescription: no arithmetic\n", "arithmetic")
+    put("chips/memory_without_microarch.yaml", (ROOT / "cnn_array" / "chips" / "ideal-s28.yaml").read_text()
+        + "memory: {state_words_per_pe: 64, template_words_per_pe: 64, line_buffer_words_per_pe: 64}\n", "microarch")
 
 
 # ---------------------------------------------------------------------------------------- meshes
