@@ -146,17 +146,25 @@ class AnalogArray:
     """One die of an analog CNN array: ``AnalogArray(chip_or_params, seed)``.
 
     ``chip_or_params``: an ``AnalogParams``, a loaded analog ``Chip``, or a chip name / YAML path;
-    ``seed`` (default: the YAML's) fixes the die's mismatch and its noise sequence.
+    ``seed`` (default: the YAML's) fixes the die's mismatch and its noise sequence; ``mismatch``
+    (gain (2, 9, rows, cols), offset (rows, cols)) gives the die's mismatch instead of drawing it.
     """
 
-    def __init__(self, chip_or_params: Any, seed: int | None = None) -> None:
+    def __init__(self, chip_or_params: Any, seed: int | None = None,
+                 mismatch: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         p = _as_params(chip_or_params)
         self.params = p
         self.seed = p.seed if seed is None else int(seed)
         mis, noise = np.random.SeedSequence(self.seed).spawn(2)
-        rng = np.random.default_rng(mis)
-        self.gain = 1.0 + p.gain_sigma * rng.standard_normal((2, 9, p.rows, p.cols))
-        self.offset = p.offset_sigma * rng.standard_normal((p.rows, p.cols))
+        if mismatch is None:
+            rng = np.random.default_rng(mis)
+            self.gain = 1.0 + p.gain_sigma * rng.standard_normal((2, 9, p.rows, p.cols))
+            self.offset = p.offset_sigma * rng.standard_normal((p.rows, p.cols))
+        else:                               # a given die map (gain, offset), e.g. another die's
+            self.gain, self.offset = (np.asarray(a, dtype=np.float64) for a in mismatch)
+            if self.gain.shape != (2, 9, p.rows, p.cols) or self.offset.shape != (p.rows, p.cols):
+                raise ValueError(f"mismatch: expected gains (2, 9, {p.rows}, {p.cols}) and offsets ({p.rows}, {p.cols}), "
+                                 f"got {self.gain.shape} and {self.offset.shape}")
         self._noise = np.random.default_rng(noise)
 
     def program(self, card: Any) -> dict:

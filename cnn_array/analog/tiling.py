@@ -199,17 +199,14 @@ class TiledArray:
         mismatch, over ``op``'s settling time."""
         card, u, x0, image = op.inputs
         quiet = dataclasses.replace(self.params, noise_rms=0.0)
-        twin = AnalogArray(quiet, self.seed)
-        twin.gain, twin.offset = self.die.gain, self.die.offset
-        tiled = TiledArray(twin, op.halo)
+        tiled = TiledArray(AnalogArray(quiet, self.seed, (self.die.gain, self.die.offset)), op.halo)
         t_op = tiled.prepare(card, u, x0, image)
         tiled.settle(t_op, op.t_tau)
         y_t = tiled.read(t_op)
         M, N = op.x.shape
-        big = AnalogArray(dataclasses.replace(quiet, rows=M, cols=N), self.seed)
-        big.gain = op.stitch([self.die.gain[:, :, :o.x.shape[0], :o.x.shape[1]] for o in op.ops],
-                             np.zeros((2, 9, M, N)))
-        big.offset = op.stitch([self.die.offset[:o.x.shape[0], :o.x.shape[1]] for o in op.ops], np.zeros((M, N)))
+        gain = op.stitch([self.die.gain[:, :, :o.x.shape[0], :o.x.shape[1]] for o in op.ops], np.zeros((2, 9, M, N)))
+        offset = op.stitch([self.die.offset[:o.x.shape[0], :o.x.shape[1]] for o in op.ops], np.zeros((M, N)))
+        big = AnalogArray(dataclasses.replace(quiet, rows=M, cols=N), self.seed, (gain, offset))
         y_b = big.run(card, u, x0, op.t_tau, image).y
         diff = np.abs(y_t - y_b)
         bad = diff > 0
