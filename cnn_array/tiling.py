@@ -183,7 +183,7 @@ def window_program(prog: Program, rows: np.ndarray, cols: np.ndarray, row_rule: 
 
 def _axis(n: int, parts: int, k: int, wrap: bool) -> tuple[np.ndarray, np.ndarray]:
     """(window lengths, owned lengths) of ``parts`` tiles along an axis of ``n`` cells with halo
-    ``k`` (a split ``_bound`` allows)."""
+    ``k`` (at most one part per cell)."""
     b = (np.arange(parts + 1) * n) // parts
     own = np.diff(b)
     if parts == 1:
@@ -358,7 +358,7 @@ def plan(prog: Program, ma: MicroArch, memory: ChipMemory | None, halo: int | No
     return _plan(prog, ma, memory, halo, chip, need)
 
 
-@lru_cache(maxsize=64)
+@lru_cache(maxsize=4)      # a plan holds its windows' programs: 110 MiB for a 200 x 200 net
 def _plan(prog: Program, ma: MicroArch, memory: ChipMemory, halo: int | None, chip: str,
           need: Footprint) -> TilePlan:
     why = f"{chip}: {'; '.join(memory.overflow(need))}"

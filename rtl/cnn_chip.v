@@ -184,7 +184,7 @@ module cnn_chip (
                     for (j = 0; j < LANES; j = j + 1)
                         if (bus_wr[j])
                             fmem[bus_words[j*HWW+SB +: FAW]] <= bus_words[j*HWW +: SB];
-                    rd <= fmem[{{(32-CWB){1'b0}}, frc_cell[k*CWB +: CWB]} * L
+                    rd <= fmem[cnn_cmul({{(32-CWB){1'b0}}, frc_cell[k*CWB +: CWB]}, L)
                                + {{(32-LWB){1'b0}}, frc_p[k*LWB +: LWB]}];
                 end
                 assign frc_data[k*SB +: SB] = rd;

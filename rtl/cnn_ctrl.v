@@ -33,6 +33,8 @@ module cnn_ctrl (
     parameter integer HW = 1;           // halo words per cycle per link
     parameter integer B = 4;            // barrier cycles
 
+    `include "cnn_fixed.vh"
+
     localparam [2:0] S_INIT = 3'd0, S_IDLE = 3'd1, S_HOST = 3'd2, S_HALO = 3'd3, S_COMP = 3'd4,
                      S_BAR = 3'd5;
     localparam integer HALO_WORDS = 2 * ROWS * L;
@@ -62,7 +64,7 @@ module cnn_ctrl (
     reg [31:0] bcnt;
     reg [31:0] ccnt;
 
-    wire halo_last = (hcnt + 32'd1) * HW >= HALO_WORDS;
+    wire halo_last = cnn_cmul(hcnt + 32'd1, HW) >= HALO_WORDS;
     wire bar_last = (bcnt + 32'd1 == B);
     wire [2:0] after_host = (P > 1) ? S_HALO : S_COMP;
     wire [2:0] after_comp = (B > 0) ? S_BAR : S_IDLE;
@@ -85,7 +87,7 @@ module cnn_ctrl (
     assign enter_host = (state != S_HOST) && (nxt == S_HOST);
     assign in_host = (state == S_HOST);
     assign in_halo = (state == S_HALO);
-    assign halo_base = hcnt * HW;
+    assign halo_base = cnn_cmul(hcnt, HW);
     assign enter_comp = (state != S_COMP) && (nxt == S_COMP);
     assign in_comp = (state == S_COMP);
     wire step_end = busy && (nxt == S_IDLE);

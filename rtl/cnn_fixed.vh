@@ -26,6 +26,20 @@ function integer cnn_abits;
     end
 endfunction
 
+// x * c for a constant c (0 <= c < 2^31) as shifts and adds: address arithmetic by constants
+// stays in the logic and never takes a hardware multiplier
+function [31:0] cnn_cmul;
+    input [31:0] x;
+    input integer c;
+    integer i;
+    begin
+        cnn_cmul = 32'd0;
+        for (i = 0; i < 31; i = i + 1)
+            if (((c >> i) & 1) != 0)
+                cnn_cmul = cnn_cmul + (x << i);
+    end
+endfunction
+
 function integer cnn_max;
     input integer a;
     input integer b;

@@ -208,7 +208,7 @@ module cnn_pe (
         input integer r;
         input integer cl;
         begin
-            maddr = ((b * L + p) * ROWS + r) * SW + cl;
+            maddr = cnn_cmul(cnn_cmul(cnn_cmul(b, L) + p, ROWS) + r, SW) + cl;
         end
     endfunction
 
@@ -230,7 +230,7 @@ module cnn_pe (
         input integer r;
         input integer cl;
         begin
-            cellno = r * COLS + C0 + cl;
+            cellno = cnn_cmul(r, COLS) + C0 + cl;
         end
     endfunction
 
@@ -296,9 +296,9 @@ module cnn_pe (
     integer gi;
     always @* begin
         for (gi = 0; gi < G; gi = gi + 1) begin
-            ini_t = {{(32-NGW){1'b0}}, ini_j_d} * G + gi;
+            ini_t = cnn_cmul({{(32-NGW){1'b0}}, ini_j_d}, G) + gi;
             ini_ok[gi] = ini_t < TMAX;
-            ini_t = {{(32-LWB){1'b0}}, ini_p_d} * TMAX + ini_t;
+            ini_t = cnn_cmul({{(32-LWB){1'b0}}, ini_p_d}, TMAX) + ini_t;
             ini_ti[gi] = ini_ok[gi] ? ini_t[TIW-1:0] : {TIW{1'b0}};
             ini_ent = taps[ini_ti[gi]];
             ini_cf[gi] = (ini_ent[1:0] == 2'd1) || (ini_ent[1:0] == 2'd3);
@@ -350,15 +350,15 @@ module cnn_pe (
     wire [31:0] ij32 = {16'd0, ij};
     wire [31:0] nt = {16'd0, ntaps[ip]};
     wire issuing = in_comp && (li < nlive);
-    wire last_grp = (ij32 + 1) * G >= nt;       // c_p = ceil(T_p / G) issue cycles per (cell, layer)
+    wire last_grp = cnn_cmul(ij32 + 1, G) >= nt;       // c_p = ceil(T_p / G) issue cycles per (cell, layer)
     wire last_pe = issuing && last_grp && (ip32 == L - 1)
                    && ({{(32-LVW){1'b0}}, li} + 1 == {{(32-LVW){1'b0}}, nlive});
     wire bk = bank;
 
     // lane ROM word of this issue: (local cell * L + layer) * NG + group (lane g holds the
     // group's tap g); during initialisation the register-load sweep of the first cell
-    wire [31:0] tm_a32 = init_done ? (((TCL != 0) ? cur_r * SW + cur_cl : 0) * L + ip32) * NG + ij32
-                                   : {{(32-LWB){1'b0}}, ini_p} * NG + {{(32-NGW){1'b0}}, ini_j};
+    wire [31:0] tm_a32 = init_done ? cnn_cmul(cnn_cmul((TCL != 0) ? cnn_cmul(cur_r, SW) + cur_cl : 0, L) + ip32, NG) + ij32
+                                   : cnn_cmul({{(32-LWB){1'b0}}, ini_p}, NG) + {{(32-NGW){1'b0}}, ini_j};
     assign tm_addr = tm_a32[TAW-1:0];
     assign nb_cell = {G{cur_cell[CWB-1:0]}};
     assign frc_cell = cur_cell[CWB-1:0];
@@ -388,8 +388,8 @@ module cnn_pe (
         ra = {(NRU+1)*MAW{1'b0}};
         a32 = 32'd0;
         for (g = 0; g < G; g = g + 1) begin
-            tidx = ij32 * G + g;
-            ti = ip32 * TMAX + tidx;
+            tidx = cnn_cmul(ij32, G) + g;
+            ti = cnn_cmul(ip32, TMAX) + tidx;
             ln_ti[g] = (ti < NTAP) ? ti : 0;
             ln_ent[g] = taps[ln_ti[g]];
             ln_typ[g] = (issuing && tidx < nt) ? ln_ent[g][1:0] : 2'd0;
@@ -427,7 +427,7 @@ module cnn_pe (
                 ln_loc[g] = 2'd1;
             else
                 ln_loc[g] = 2'd2;
-            hx_i = q * ROWS + nr;
+            hx_i = cnn_cmul(q, ROWS) + nr;
             ln_hv[g] = (ln_loc[g] == 2'd1) ? hl[hx_i[HXW-1:0]] : hr[hx_i[HXW-1:0]];
             if (SV == 0)
                 ln_cr[g] = creg[ln_ti[g]];
@@ -447,7 +447,7 @@ module cnn_pe (
                 hw_i = hb + g;
                 hw_c = (hw_i < HALO) ? 0 : SW - 1;
                 hw_i = (hw_i < HALO) ? hw_i : ((hw_i < 2 * HALO) ? hw_i - HALO : 0);
-                a32 = ((bk ? HALO : 0) + hw_i) * SW + hw_c;   // maddr(bank, layer, row, column)
+                a32 = cnn_cmul((bk ? HALO : 0) + hw_i, SW) + hw_c;   // maddr(bank, layer, row, column)
                 ra[g*MAW +: MAW] = a32[MAW-1:0];
             end
         end
@@ -652,12 +652,12 @@ module cnn_pe (
 
     // error-feedback remainders: read (addressed by the accumulate stage) for the round stage,
     // written back with the state; a host load clears its cell's words
-    wire [31:0] a_ea = (EF != 0) ? (a_p * ROWS + a_r) * SW + a_cl : 32'd0;
+    wire [31:0] a_ea = (EF != 0) ? cnn_cmul(cnn_cmul(a_p, ROWS) + a_r, SW) + a_cl : 32'd0;
     wire [SB+VB+2+CTW-1:0] wb_all;
     wire [EWB-1:0] wb_ew;
     wire [EUB-1:0] wb_eu;
-    wire [31:0] wb_ea = (EF != 0) ? (wb_p * ROWS + wb_r) * SW + wb_cl : 32'd0;
-    wire [31:0] e_wa = ld_en ? (ld_p32 * ROWS + ld_r32) * SW + ld_cl32 : wb_ea;
+    wire [31:0] wb_ea = (EF != 0) ? cnn_cmul(cnn_cmul(wb_p, ROWS) + wb_r, SW) + wb_cl : 32'd0;
+    wire [31:0] e_wa = ld_en ? cnn_cmul(cnn_cmul(ld_p32, ROWS) + ld_r32, SW) + ld_cl32 : wb_ea;
     wire e_we = (EF != 0) && (ld_en || wb_v);
     reg signed [EWB-1:0] ewm [0:EMEM-1];        // [layer][row][local column]
     reg signed [EUB-1:0] eum [0:EMEM-1];
@@ -681,7 +681,7 @@ module cnn_pe (
     wire signed [63:0] ew_new, eu_new;
     wire [1:0] ev_new;
     // the dither's index of this update: 2 (layer N + cell) (the velocity cast; + 1 the w -> u cast)
-    wire [63:0] r_dix = (DITHER != 0) ? {31'd0, r_p * N + cellno(r_r, r_cl), 1'b0} : 64'd0;
+    wire [63:0] r_dix = (DITHER != 0) ? {31'd0, cnn_cmul(r_p, N) + cellno(r_r, r_cl), 1'b0} : 64'd0;
     cnn_update #(.KIND(KIND), .SB(SB), .SF(SF), .VB(VB), .VF(VF), .AB(AB), .AF(AF),
                  .RMODE(RMODE), .OMODE(OMODE), .AMODE(AMODE), .EF(EF), .DITHER(DITHER), .SEED(SEED))
         u_update (.acc(ra_acc), .u_old(ra_uo), .w_old(ra_wo), .step({32'd0, step_no}), .dix(r_dix),

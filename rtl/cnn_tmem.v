@@ -96,7 +96,7 @@ module cnn_tmem (
                     reg [NBW-1:0] word;
                     initial $readmemh(NBR_FILE, mem);
                     always @(posedge clk)
-                        word <= mem[nbc * 9 + nbs];
+                        word <= mem[cnn_cmul(nbc, 9) + nbs];
                     assign nb_present[k*G+l] = ~word[NBW-1];
                     wire unused = &{1'b0, word, 1'b0};
                 end else begin : g_nonbr
@@ -112,7 +112,7 @@ module cnn_tmem (
                 reg [AB-1:0] rd;
                 initial $readmemh(BIAS_FILE, mem);
                 always @(posedge clk)
-                    rd <= mem[bc * BIAS_LS + ((BIAS_LS > 1) ? bp : 32'd0)];
+                    rd <= mem[cnn_cmul(bc, BIAS_LS) + ((BIAS_LS > 1) ? bp : 32'd0)];
                 assign b_data[k*AB +: AB] = rd;
             end else begin : g_nobias
                 wire unused = &{1'b0, bc, bp, 1'b0};
