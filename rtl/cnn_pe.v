@@ -293,7 +293,7 @@ module cnn_pe (
     reg ini_cf [0:G-1];                         // ... and a coefficient (self or template tap)
     reg [31:0] ini_ent;
     reg [31:0] ini_t;
-    integer gi;
+    integer gi, gw;
     always @* begin
         for (gi = 0; gi < G; gi = gi + 1) begin
             ini_t = cnn_cmul({{(32-NGW){1'b0}}, ini_j_d}, G) + gi;
@@ -326,9 +326,9 @@ module cnn_pe (
                 end
             end
             if (ini_tv_d) begin
-                for (gi = 0; gi < G; gi = gi + 1)
-                    if (ini_ok[gi])
-                        creg[ini_ti[gi]] <= ini_cf[gi] ? tm_data[gi*CB +: CB] : {CB{1'b0}};
+                for (gw = 0; gw < G; gw = gw + 1)
+                    if (ini_ok[gw])
+                        creg[ini_ti[gw]] <= ini_cf[gw] ? tm_data[gw*CB +: CB] : {CB{1'b0}};
                 if (!ini_tv)
                     ini_tap_done <= 1'b1;
             end
