@@ -1,4 +1,6 @@
-// cnn_pe -- one processing element: owns grid columns [C0, C1) and sweeps them row by row.
+// cnn_pe -- one processing element: owns grid columns [c0, c0 + SW) and sweeps them row by row.
+// The stripe's first column c0 is an input tied to a constant at the instance, so PEs of equal
+// stripe width are one module (a synthesizer maps it once).
 //
 // docs/microarch.md is the contract. Per step the PE issues, for every non-fixed cell of its
 // stripe (row by row, columns ascending) and every layer p, the layer's tap list (self, input,
@@ -26,6 +28,7 @@
 
 module cnn_pe (
     clk,
+    c0,
     rst,
     init_done,
     bank,
@@ -71,8 +74,7 @@ module cnn_pe (
     parameter integer K = 3;
     parameter integer G = 3;  // taps issued per cycle (K, or min(K, W) space-variant)
     parameter integer D = 7;  // pipeline depth
-    parameter integer C0 = 0;  // first column of the stripe
-    parameter integer C1 = 3;  // one past the last column
+    parameter integer SW = 3;  // stripe width (columns)
     parameter integer PES = 2;
     parameter integer SB = 18;
     parameter integer SF = 14;
@@ -105,7 +107,6 @@ module cnn_pe (
     `include "cnn_fixed.vh"
 
     localparam integer N = ROWS * COLS;
-    localparam integer SW = C1 - C0;
     localparam integer CWB = cnn_abits(N);
     localparam integer LWB = cnn_abits(L);
     localparam integer RWB = cnn_abits(ROWS);
@@ -149,6 +150,8 @@ module cnn_pe (
     localparam integer AW = (AW0 < 64) ? AW0 : 64;
 
     input wire clk;
+    input wire [31:0] c0;                       // first column of the stripe (a constant)
+    wire [31:0] C0 = c0;
     input wire rst;
     output wire init_done;
     input wire bank;
@@ -229,8 +232,9 @@ module cnn_pe (
     function integer cellno;                    // global cell number of (row, local column)
         input integer r;
         input integer cl;
+        input integer c;                        // the stripe's first column
         begin
-            cellno = cnn_cmul(r, COLS) + C0 + cl;
+            cellno = cnn_cmul(r, COLS) + c + cl;
         end
     endfunction
 
@@ -248,7 +252,7 @@ module cnn_pe (
     assign init_done = ini_live_done & ini_tap_done;
     wire [31:0] ini_r32 = {{(32-RWB){1'b0}}, ini_r};
     wire [31:0] ini_cl32 = {{(32-CLWB){1'b0}}, ini_cl};
-    wire [31:0] fix_cell32 = cellno(ini_r32, ini_cl32);
+    wire [31:0] fix_cell32 = cellno(ini_r32, ini_cl32, C0);
     assign fix_cell = fix_cell32[CWB-1:0];
     wire is_fixed = (HAS_FIXED != 0) && fix_data;
     wire ini_last = (ini_cl32 == SW - 1) && (ini_r32 == ROWS - 1);
@@ -345,7 +349,8 @@ module cnn_pe (
     wire [31:0] cur_r = {{(32-RWB){1'b0}}, cur_rw};
     wire [31:0] cur_cl = {{(32-CLWB){1'b0}}, cur_clw};
     wire [31:0] cur_c = C0 + cur_cl;
-    wire [31:0] cur_cell = cellno(cur_r, cur_cl);
+    wire [31:0] c0_left = (C0 == 0) ? COLS - 1 : C0 - 1;  // the left neighbour's last column
+    wire [31:0] cur_cell = cellno(cur_r, cur_cl, C0);
     wire [31:0] ip32 = {{(32-LWB){1'b0}}, ip};
     wire [31:0] ij32 = {16'd0, ij};
     wire [31:0] nt = {16'd0, ntaps[ip]};
@@ -421,9 +426,9 @@ module cnn_pe (
                 nr = 0;
                 ncol = C0;
             end
-            if (PES == 1 || ncol - C0 < C1 - C0)  // unsigned: also false left of the stripe
+            if (PES == 1 || ncol - C0 < SW)     // unsigned: also false left of the stripe
                 ln_loc[g] = 2'd0;
-            else if (ncol == (C0 + COLS - 1) % COLS)
+            else if (ncol == c0_left)
                 ln_loc[g] = 2'd1;
             else
                 ln_loc[g] = 2'd2;
@@ -623,7 +628,7 @@ module cnn_pe (
         end
     endgenerate
     wire [31:0] b_p32 = {{(32-LWB){1'b0}}, b_ctl[RWB+CLWB +: LWB]};
-    wire [31:0] b_cell32 = cellno({{(32-RWB){1'b0}}, b_ctl[CLWB +: RWB]}, {{(32-CLWB){1'b0}}, b_ctl[0 +: CLWB]});
+    wire [31:0] b_cell32 = cellno({{(32-RWB){1'b0}}, b_ctl[CLWB +: RWB]}, {{(32-CLWB){1'b0}}, b_ctl[0 +: CLWB]}, C0);
     assign bias_cell = b_cell32[CWB-1:0];
     assign bias_p = b_p32[LWB-1:0];
     wire [CTW-1:0] a_ctl = lv_ctl[A];
@@ -681,7 +686,7 @@ module cnn_pe (
     wire signed [63:0] ew_new, eu_new;
     wire [1:0] ev_new;
     // the dither's index of this update: 2 (layer N + cell) (the velocity cast; + 1 the w -> u cast)
-    wire [63:0] r_dix = (DITHER != 0) ? {31'd0, cnn_cmul(r_p, N) + cellno(r_r, r_cl), 1'b0} : 64'd0;
+    wire [63:0] r_dix = (DITHER != 0) ? {31'd0, cnn_cmul(r_p, N) + cellno(r_r, r_cl, C0), 1'b0} : 64'd0;
     cnn_update #(.KIND(KIND), .SB(SB), .SF(SF), .VB(VB), .VF(VF), .AB(AB), .AF(AF),
                  .RMODE(RMODE), .OMODE(OMODE), .AMODE(AMODE), .EF(EF), .DITHER(DITHER), .SEED(SEED))
         u_update (.acc(ra_acc), .u_old(ra_uo), .w_old(ra_wo), .step({32'd0, step_no}), .dix(r_dix),

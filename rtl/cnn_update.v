@@ -43,6 +43,7 @@ module cnn_update #(
     output reg  signed [63:0]   eu_new,
     output reg  [1:0]           ev
 );
+    /* verilator no_inline_module */  // keep its functions in its own scope when PEs share a module
     `include "cnn_fixed.vh"
 
     localparam integer SECOND = (KIND < 2) ? 1 : 0;
