@@ -382,22 +382,34 @@ def _image(path: Path, name: str, words: np.ndarray, width: int, layout: str) ->
     write_bytes_atomic(path, hex_image(mem))
 
 
+def _lanes(params: dict[str, int], rom: np.ndarray, ntaps: np.ndarray) -> tuple[int, int, np.ndarray]:
+    """(G, NG, tap-list words as [layer, group, lane], 0 past each list)."""
+    L, K, W = params["L"], params["K"], params["W"]
+    G = W if params["SV"] and W < K else K
+    ng = -(-rom.shape[1] // G)
+    pad = np.zeros((L, ng * G), np.int64)
+    pad[:, :rom.shape[1]] = rom
+    pad[np.arange(ng * G)[None, :] >= ntaps[:, None]] = 0
+    return G, ng, pad.reshape(L, ng, G)
+
+
+def lane_taps(params: dict[str, int], rom: np.ndarray, ntaps: np.ndarray) -> dict[str, np.ndarray]:
+    """Each lane's share of the tap lists, ``{tp_l<gg>.hex: words}``: word ``layer * NG + group`` is
+    ``s << 8 | q << 2 | type`` of tap ``group * G + lane`` (0 past the list), read by ``rtl/cnn_pe.v``."""
+    G, _, ent = _lanes(params, rom, ntaps)
+    return {f"tp_l{g:02d}.hex": (ent[:, :, g] & 0xFFF).ravel() for g in range(G)}
+
+
 def lane_images(prog: Program, params: dict[str, int], rom: np.ndarray, ntaps: np.ndarray) -> dict[str, np.ndarray]:
     """The lane ROM images of ``rtl/cnn_tmem.v``, ``{file name: words}``: PE k's lane g holds, at
     word ``(local cell * L + layer) * NG + group``, the coefficient word of tap ``group * G + g``
     of the layer's tap list for that cell of its stripe (0 past the list), taken from the export's
     coef / self_coef / input_coef memories (:func:`templates.export.memories`)."""
     rows, cols = prog.grid
-    L, P, K, W = params["L"], params["P"], params["K"], params["W"]
-    G = W if params["SV"] and W < K else K
-    tmax = rom.shape[1]
-    ng = -(-tmax // G)
+    L, P = params["L"], params["P"]
+    G, _, ent = _lanes(params, rom, ntaps)                      # [layer, group, lane]
     every_cell = bool(params["SV"] or params["HAS_INPUT"])
     mems = {m.name: m for m in memories(prog)[0]}
-    pad = np.zeros((L, ng * G), np.int64)
-    pad[:, :tmax] = rom
-    pad[np.arange(ng * G)[None, :] >= ntaps[:, None]] = 0
-    ent = pad.reshape(L, ng, G)                                 # [layer, group, lane]
     typ, off = ent & 3, ent >> 12
     wpc = int(mems["coef"].extra["words_per_cell"]) if "coef" in mems else 1
     sls = len(mems["self_coef"].words) // prog.n_cells if "self_coef" in mems else 1
@@ -432,7 +444,8 @@ def prepare(case: RtlCase, run_dir: str | os.PathLike) -> dict[str, int]:
     rom, ntaps = tap_lists(prog, manifest)
     L, n = prog.n_layers, prog.n_cells
     sb, vb = params["SB"], params["VB"]
-    _image(out / "taps.hex", "taps", rom, 32, "addr = layer * TMAX + tap; off << 12 | s << 8 | q << 2 | type")
+    for name, words in lane_taps(params, rom, ntaps).items():
+        _image(out / name, name[:-4], words, 12, "addr = layer * NG + group; s << 8 | q << 2 | type of tap group * G + lane")
     _image(out / "ntaps.hex", "ntaps", ntaps, 16, "addr = layer; T_p")
     for name, words in lane_images(prog, params, rom, ntaps).items():
         _image(out / name, name[:-4], words, params["CB"],

@@ -83,7 +83,6 @@ module cnn_chip (
     parameter BIAS_FILE = "bias.hex";
     parameter FIXED_FILE = "fixed.hex";
     parameter NBR_FILE = "nbr.hex";
-    parameter TAPS_FILE = "taps.hex";
     parameter NTAPS_FILE = "ntaps.hex";
 
     `include "cnn_fixed.vh"
@@ -215,14 +214,15 @@ module cnn_chip (
             wire [31:0] dbc = {{(32-CCW){1'b0}}, dbg_c} - C0;
             wire ld_in = (ldc < C1 - C0);        // unsigned: also false left of the stripe
             assign pe_sel[k] = (dbc < C1 - C0);
-            wire [31:0] c0w = C0;
-            wire unused = &{1'b0, ldc, dbc, 1'b0};
+            wire [31:0] c0f = C0;
+            wire [CCW-1:0] c0w = c0f[CCW-1:0];  // the PE's stripe (a strap: equal stripes share a module)
+            wire unused = &{1'b0, ldc, dbc, c0f, 1'b0};
             cnn_pe #(.ROWS(ROWS), .COLS(COLS), .L(L), .K(K), .G(G), .D(D), .SW(C1 - C0), .PES(P),
                      .SB(SB), .SF(SF), .VB(VB), .VF(VF), .CB(CB), .CF(CF), .TK(TK), .EF(EF), .DITHER(DITHER), .SEED(SEED), .AB(AB),
                      .KIND(KIND),
                      .RMODE(RMODE), .OMODE(OMODE), .AMODE(AMODE), .BND_R(BND_R), .BND_C(BND_C),
                      .SV(SV), .HAS_FIXED(HAS_FIXED), .HAS_NBR(HAS_NBR), .HAS_BIAS(HAS_BIAS),
-                     .HAS_INPUT(HAS_INPUT), .TMAX(TMAX), .HW(HW), .TAW(TAW), .TAPS_FILE(TAPS_FILE),
+                     .HAS_INPUT(HAS_INPUT), .TMAX(TMAX), .HW(HW), .TAW(TAW),
                      .NTAPS_FILE(NTAPS_FILE)) u_pe (
                 .clk(clk), .c0(c0w), .rst(rst), .init_done(pe_init[k]), .bank(bank), .step_no(step_no), .enter_comp(enter_comp),
                 .in_comp(in_comp), .comp_done(pe_done[k]), .in_halo(in_halo), .halo_base(halo_base),

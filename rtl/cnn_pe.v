@@ -4,7 +4,7 @@
 //
 // docs/microarch.md is the contract. Per step the PE issues, for every non-fixed cell of its
 // stripe (row by row, columns ascending) and every layer p, the layer's tap list (self, input,
-// then (q, s) ascending; `taps.hex`) G taps per cycle: G = K with space-invariant coefficients
+// then (q, s) ascending; lane g's share in `tp_l<gg>.hex`) G taps per cycle: G = K with space-invariant coefficients
 // (registers), G = min(K, W) when they stream from template memory (W words per cycle), i.e.
 // c_p = ceil(T_p / G) issue cycles per (cell, layer). Fixed cells are not in the live list and
 // cost no cycle. Pipeline (D stages), stage names as prefixes:
@@ -101,12 +101,12 @@ module cnn_pe (
     parameter integer TMAX = 14;  // taps per layer, padded
     parameter integer HW = 1;  // halo words per cycle
     parameter integer TAW = 8;  // lane template-ROM address bits (cnn_tmem)
-    parameter TAPS_FILE = "taps.hex";
     parameter NTAPS_FILE = "ntaps.hex";
 
     `include "cnn_fixed.vh"
 
     localparam integer N = ROWS * COLS;
+    localparam integer CCW = cnn_abits(COLS);
     localparam integer CWB = cnn_abits(N);
     localparam integer LWB = cnn_abits(L);
     localparam integer RWB = cnn_abits(ROWS);
@@ -119,7 +119,6 @@ module cnn_pe (
     localparam integer SH_U = AF - CF - TK - SF;
     localparam integer SH_W = AF - CF - VF;
     localparam integer SECOND = (KIND < 2) ? 1 : 0;
-    localparam integer NTAP = L * TMAX;
     localparam integer HALO = L * ROWS;        // words per boundary column
     localparam integer MEM = 2 * L * ROWS * SW;
     localparam integer ENTW = RWB + CLWB;
@@ -140,7 +139,6 @@ module cnn_pe (
     localparam integer NRU = cnn_max(G, HW);    // u copies read by the lanes and the halo sender
     localparam integer MAW = cnn_abits(MEM);
     localparam integer NGW = cnn_abits(NG);
-    localparam integer TIW = cnn_abits(NTAP);
     localparam integer HXW = cnn_abits(HALO);
     localparam integer HBW = cnn_abits(2 * HALO + 2 * HW);
     // accumulator and adder-tree width: T_p <= TMAX exact CB x OPW-bit products shifted by at most
@@ -150,8 +148,8 @@ module cnn_pe (
     localparam integer AW = (AW0 < 64) ? AW0 : 64;
 
     input wire clk;
-    input wire [31:0] c0;                       // first column of the stripe (a constant)
-    wire [31:0] C0 = c0;
+    input wire [CCW-1:0] c0;                    // first column of the stripe (a constant)
+    wire [31:0] C0 = {{(32-CCW){1'b0}}, c0};
     input wire rst;
     output wire init_done;
     input wire bank;
@@ -192,16 +190,11 @@ module cnn_pe (
     output wire [31:0] ev_count;
 
         // ------------------------------------------------------------------ program ROMs, registers
-    reg [31:0] taps [0:NTAP-1];                 // {off[31:12], s[11:8], q[7:2], type[1:0]}
     reg [15:0] ntaps [0:L-1];                   // T_p
-    initial begin
-        $readmemh(TAPS_FILE, taps);
-        $readmemh(NTAPS_FILE, ntaps);
-    end
+    initial $readmemh(NTAPS_FILE, ntaps);
 
     reg signed [SB-1:0] hl [0:HALO-1];          // left neighbour's right column [layer][row]
     reg signed [SB-1:0] hr [0:HALO-1];          // right neighbour's left column
-    reg signed [CB-1:0] creg [0:NTAP-1];        // space-invariant coefficient registers
     reg [ENTW-1:0] live [0:NLIVE-1];            // {row, local column} of each non-fixed cell
     reg [LVW-1:0] nlive;
 
@@ -292,22 +285,6 @@ module cnn_pe (
         end
     end
 
-    reg [TIW-1:0] ini_ti [0:G-1];               // coefficient register of lane g's word
-    reg ini_ok [0:G-1];                         // the word is a tap of the list (not past it)
-    reg ini_cf [0:G-1];                         // ... and a coefficient (self or template tap)
-    reg [31:0] ini_ent;
-    reg [31:0] ini_t;
-    integer gi, gw;
-    always @* begin
-        for (gi = 0; gi < G; gi = gi + 1) begin
-            ini_t = cnn_cmul({{(32-NGW){1'b0}}, ini_j_d}, G) + gi;
-            ini_ok[gi] = ini_t < TMAX;
-            ini_t = cnn_cmul({{(32-LWB){1'b0}}, ini_p_d}, TMAX) + ini_t;
-            ini_ti[gi] = ini_ok[gi] ? ini_t[TIW-1:0] : {TIW{1'b0}};
-            ini_ent = taps[ini_ti[gi]];
-            ini_cf[gi] = (ini_ent[1:0] == 2'd1) || (ini_ent[1:0] == 2'd3);
-        end
-    end
     always @(posedge clk) begin
         if (rst) begin
             ini_p <= {LWB{1'b0}};
@@ -329,13 +306,8 @@ module cnn_pe (
                     ini_j <= ini_j + 1'b1;
                 end
             end
-            if (ini_tv_d) begin
-                for (gw = 0; gw < G; gw = gw + 1)
-                    if (ini_ok[gw])
-                        creg[ini_ti[gw]] <= ini_cf[gw] ? tm_data[gw*CB +: CB] : {CB{1'b0}};
-                if (!ini_tv)
-                    ini_tap_done <= 1'b1;
-            end
+            if (ini_tv_d && !ini_tv)            // the lanes' registers take the last words now
+                ini_tap_done <= 1'b1;
         end
     end
 
@@ -360,6 +332,35 @@ module cnn_pe (
                    && ({{(32-LVW){1'b0}}, li} + 1 == {{(32-LVW){1'b0}}, nlive});
     wire bk = bank;
 
+    // lane g's share of the tap lists (tp_l<gg>.hex, word layer * NG + group: {s, q, type} of tap
+    // group * G + g) and, for space-invariant programs, its coefficient registers, loaded during
+    // initialisation from the lane ROM's first cell (the word arrives a cycle after its address)
+    wire [G*12-1:0] lt_ent;                     // this issue's tap descriptor per lane
+    wire [G*CB-1:0] lt_cr;                      // ... and its coefficient register
+    wire [31:0] lt_a = cnn_cmul(ip32, NG) + ij32;
+    wire [31:0] li_a = cnn_cmul({{(32-LWB){1'b0}}, ini_p_d}, NG) + {{(32-NGW){1'b0}}, ini_j_d};
+    genvar gt;
+    generate
+        for (gt = 0; gt < G; gt = gt + 1) begin : g_lane
+            localparam [7:0] T1 = 48 + gt / 10, T0 = 48 + gt % 10;
+            localparam [8*10-1:0] TAPS_FILE = {"tp_l", T1, T0, ".hex"};
+            reg [11:0] rom [0:L*NG-1];
+            initial $readmemh(TAPS_FILE, rom);
+            assign lt_ent[gt*12 +: 12] = rom[lt_a];
+            if (SV == 0) begin : g_creg
+                reg [CB-1:0] cr [0:L*NG-1];
+                wire [11:0] ie = rom[li_a];
+                wire unused_ie = &{1'b0, ie[11:2], 1'b0};
+                always @(posedge clk)
+                    if (!ini_tap_done && ini_tv_d)
+                        cr[li_a] <= ((ie[1:0] == 2'd1) || (ie[1:0] == 2'd3)) ? tm_data[gt*CB +: CB] : {CB{1'b0}};
+                assign lt_cr[gt*CB +: CB] = cr[lt_a];
+            end else begin : g_nocreg
+                assign lt_cr[gt*CB +: CB] = {CB{1'b0}};
+            end
+        end
+    endgenerate
+
     // lane ROM word of this issue: (local cell * L + layer) * NG + group (lane g holds the
     // group's tap g); during initialisation the register-load sweep of the first cell
     wire [31:0] tm_a32 = init_done ? cnn_cmul(cnn_cmul((TCL != 0) ? cnn_cmul(cur_r, SW) + cur_cl : 0, L) + ip32, NG) + ij32
@@ -370,7 +371,6 @@ module cnn_pe (
     assign frc_p = ip;
 
     // lane g of this cycle issues tap ij * G + g of layer ip: decode, neighbour, operand address
-    reg [31:0] ln_ti [0:G-1];                   // tap-list index (ROM / coefficient register)
     reg [31:0] ln_ent [0:G-1];
     reg [1:0] ln_typ [0:G-1];                   // 0 none, 1 self, 2 input, 3 template tap
     reg [1:0] ln_loc [0:G-1];                   // 0 own stripe, 1 left halo, 2 right halo
@@ -383,7 +383,7 @@ module cnn_pe (
     wire [31:0] dbg_r32 = {{(32-RWB){1'b0}}, dbg_r};
     wire [31:0] dbg_cl32 = {{(32-CLWB){1'b0}}, dbg_cl};
     reg [31:0] a32;
-    reg [31:0] tidx, ti, nr, ncol, hx_i, hb, hw_i, hw_c, q;
+    reg [31:0] tidx, nr, ncol, hx_i, hb, hw_i, hw_c, q;
     reg [3:0] sl, slm;
     reg [1:0] dr, dc;                           // slot row / column, 0..2
     reg row_lo, row_hi, col_lo, col_hi;
@@ -394,9 +394,7 @@ module cnn_pe (
         a32 = 32'd0;
         for (g = 0; g < G; g = g + 1) begin
             tidx = cnn_cmul(ij32, G) + g;
-            ti = cnn_cmul(ip32, TMAX) + tidx;
-            ln_ti[g] = (ti < NTAP) ? ti : 0;
-            ln_ent[g] = taps[ln_ti[g]];
+            ln_ent[g] = {20'd0, lt_ent[g*12 +: 12]};
             ln_typ[g] = (issuing && tidx < nt) ? ln_ent[g][1:0] : 2'd0;
             nb_slot_r[g*4 +: 4] = ln_ent[g][11:8];
             q = {26'd0, ln_ent[g][7:2]};
@@ -434,10 +432,7 @@ module cnn_pe (
                 ln_loc[g] = 2'd2;
             hx_i = cnn_cmul(q, ROWS) + nr;
             ln_hv[g] = (ln_loc[g] == 2'd1) ? hl[hx_i[HXW-1:0]] : hr[hx_i[HXW-1:0]];
-            if (SV == 0)
-                ln_cr[g] = creg[ln_ti[g]];
-            else
-                ln_cr[g] = {CB{1'b0}};
+            ln_cr[g] = lt_cr[g*CB +: CB];
             if (issuing && ln_loc[g] == 2'd0) begin
                 a32 = maddr(bk ? 1 : 0, q, nr, ncol - C0);
                 ra[g*MAW +: MAW] = a32[MAW-1:0];
@@ -760,7 +755,7 @@ module cnn_pe (
     end
 
     // bits of the 32-bit index arithmetic above that the narrower fields do not need
-    wire unused = &{1'b0, bias64, fix_cell32, tm_a32, b_ctl, ini_ent, a32, hx_i, slm, cur_cell, b_p32, b_cell32, a_ea, wb_ea, e_wa, st_wa32, ew_new, eu_new,
+    wire unused = &{1'b0, bias64, lt_a, li_a, fix_cell32, tm_a32, b_ctl, a32, hx_i, slm, cur_cell, b_p32, b_cell32, a_ea, wb_ea, e_wa, st_wa32, ew_new, eu_new,
                     r_dix, wb_all, 1'b0};
 endmodule
 
