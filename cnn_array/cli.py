@@ -28,6 +28,8 @@ COMMANDS = {
     "haptics": ("haptics_cmd", "1 kHz servo loop around the chip model; latency report against the 1 ms budget"),
     "verify-rtl": ("verify_rtl", "build the Verilog reference design, run it on a scene and compare every state "
                    "word and cycle count with the cycle model"),
+    "synth": ("synth", "synthesize the RTL for a scene on a chip with Yosys (and nextpnr): LUTs, FFs, DSPs, "
+              "block RAM per module, Fmax"),
     "bench": ("bench_cmd", "run benchmarks side by side with their baselines; print ratios"),
 }
 

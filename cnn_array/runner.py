@@ -183,6 +183,9 @@ def write_results(res: RunResult, out: Path, compare: dict | None = None) -> lis
         summary["tiling"] = tiling
     if res.steady is not None:
         summary["steady_state"] = res.steady
+    synthesis = _synthesis(sc.chip)
+    if synthesis is not None:                # cnnchip synth --pnr measured this chip's clock
+        summary["synthesis"] = synthesis
     if compare:
         summary["compare"] = compare
     png_name = "output.png" if sc.kind == "image" else "deformed.png"
@@ -209,6 +212,14 @@ def write_results(res: RunResult, out: Path, compare: dict | None = None) -> lis
         _plot(res, tmp / png_name)
         (tmp / "report.md").write_text(_report_md(res, summary, png_name))
     return [target / n for n in ("result.h5", "summary.json", "report.md", png_name, *carry)]
+
+
+def _synthesis(chip_name: str) -> dict | None:
+    """The chip's recorded place-and-route Fmax against its clock figure (``cnnchip synth --pnr``)."""
+    from cnn_array.chips import load_chip
+    from cnn_array.synth import synthesis_record
+    chip = load_chip(chip_name)
+    return None if chip.microarch is None else synthesis_record(chip.name, chip.microarch.clock_hz)
 
 
 def _plot(res: RunResult, path: Path) -> None:
@@ -249,6 +260,11 @@ def _report_md(res: RunResult, summary: dict, png: str) -> str:
     lines += warned + ([""] if warned else []) + [
         sc.description, "", f"- model: **{res.model}**, chip: {sc.chip}, integrator: {sc.integrator}",
         f"- steps: {res.steps}, wall time: {res.wall_s:.3f} s, saturation events: {res.saturation_events}"]
+    syn = summary.get("synthesis")
+    if syn is not None:
+        lines.append(f"- chip clock: {syn['clock_hz'] / 1e6:g} MHz assumed; measured Fmax {syn['fmax_hz'] / 1e6:.1f} MHz on "
+                     f"{syn['part']} ({syn['configuration']}, cnnchip synth --pnr): the figure "
+                     f"{'holds' if syn['clock_holds'] else 'does not hold'}")
     if sc.kind == "deformation":
         lines.append(f"- max |u|: {np.abs(res.u).max():.4e} m")
         st = res.report.get("stability", {})
