@@ -27,7 +27,8 @@ import math
 
 import numpy as np
 
-__all__ = ["COEF", "derived", "dsp_blocks", "estimate", "features", "fit", "lane_roms", "map_memory", "memories",
+__all__ = ["COEF", "derived", "dsp_blocks", "estimate", "features", "fit", "halo_lanes", "lane_roms", "map_memory",
+           "memories",
            "program_shape", "reading_lanes"]
 
 BRAM_COST, LUTRAM_COST = 128.0, 4.0
@@ -85,6 +86,19 @@ def reading_lanes(rom: np.ndarray, ntaps: np.ndarray, G: int, HW: int = 0) -> in
     return len(sigs) + max(HW - G, 0)             # halo-sender copies past the lanes
 
 
+def halo_lanes(rom: np.ndarray, ntaps: np.ndarray, G: int) -> int:
+    """Lanes that can read a neighbour PE's column: those holding a template tap whose slot is in
+    the left or right column of the 3 x 3 stencil (the others never select a halo word)."""
+    L, tmax = rom.shape
+    ng = -(-tmax // G)
+    pad = np.zeros((L, ng * G), np.int64)
+    pad[:, :tmax] = rom
+    pad[np.arange(ng * G)[None, :] >= ntaps[:, None]] = 0
+    ent = pad.reshape(L, ng, G)
+    side = ((ent & 3) == 3) & ((((ent >> 8) & 15) % 3) != 1)
+    return int(side.any(axis=(0, 1)).sum())
+
+
 def lane_roms(images: dict[str, np.ndarray], P: int, width: int) -> list[list[int]]:
     """Per PE, the width of each distinct lane ROM of ``rtl_verify.lane_images`` (``width``-bit
     words) after synthesis: bit columns constant over the ROM are no storage (Yosys removes them),
@@ -116,6 +130,7 @@ def program_shape(case, params: dict[str, int]) -> dict:
         export(case.program, tmp, formats=("json",))
         rom, ntaps = tap_lists(case.program, json.loads((Path(tmp) / "manifest.json").read_text()))
     return {"u_copies": reading_lanes(rom, ntaps, d["G"], d["HW"] if d["P"] > 1 else 0),
+            "halo_lanes": halo_lanes(rom, ntaps, d["G"]),
             "lane_roms": lane_roms(lane_images(case.program, params, rom, ntaps), d["P"], d["CB"])}
 
 
@@ -199,18 +214,20 @@ def dsp_blocks(a_bits: int, b_bits: int) -> int:
     return chunks(a_bits) * chunks(b_bits)
 
 
-def features(p: dict[str, int]) -> dict[str, float]:
+def features(p: dict[str, int], shape: dict | None = None) -> dict[str, float]:
     """The structural counts the calibrated resources are linear in (whole chip). U = min(G, TMAX)
-    lanes ever issue a tap; the others' operand logic goes (their multipliers stay)."""
+    lanes ever issue a tap; the others' operand logic goes (their multipliers stay); H of them can
+    select a halo word (``shape["halo_lanes"]``, default U)."""
     d = derived(p)
     P, K = d["P"], d["K"]
     U = min(d["G"], d["TMAX"])
+    H = (shape or {}).get("halo_lanes", U)
     halo = d["HALO"] * d["SB"] * 2 if P > 1 else 0              # both halo buffers, bits
     return {
         "pe": float(P),                                          # per-PE control and issue logic
         "lane": float(P * U),                                    # per lane: decode, boundary rules
         "lane_taps": float(P * U * d["L"] * d["NG"] * 12),       # its share of the tap lists
-        "lane_halo": float(P * U * halo),                        # the halo words it can select
+        "lane_halo": float(P * H * halo),                        # the halo words a lane can select
         "operand": float(P * U * (d["OPW"] + d["CB"])),          # operand / coefficient select
         "tree": float(P * K * d["AW"]),                          # adder tree and accumulator
         "update": float(P * (d["AB"] + d["SB"] + d["VB"])),     # round / saturate stage
@@ -222,15 +239,15 @@ def features(p: dict[str, int]) -> dict[str, float]:
 
 #: Calibrated coefficients per resource over :func:`features` plus the memories left to soft logic
 #: (``mem_lut``, LUTs per 16 ROM bits) and flip-flops (``mem_ff``, bits): fitted by :func:`fit` on the
-#: 12 points of cnn_array.synth_grid against Yosys 0.71 ``synth_ecp5`` (``cnnchip bench synth``
+#: 13 points of cnn_array.synth_grid against Yosys 0.71 ``synth_ecp5`` (``cnnchip bench synth``
 #: prints a refit beside them; docs/synthesis.md has the errors).
 COEF: dict[str, dict[str, float]] = {
-    "lut": {"halo": 1.9734, "lane_halo": 0.4715, "lane_taps": 1.2014, "mem_lut": 1.3425, "operand": 5.4178,
-            "shaping": 6.5532},
-    "ff": {"halo": 0.7908, "lane": 11.4149, "lane_halo": 0.0516, "pe": 318.7201, "pipe": 5.2532, "shaping": 1.2667,
-           "tree": 0.0199, "update": 2.0313},
-    "carry": {"lane": 46.5104, "lane_halo": 0.0012, "mem_ff": 0.0481, "mem_lut": 0.0294, "pe": 356.491,
-              "shaping": 3.8792, "tree": 0.27},
+    "lut": {"halo": 1.4333, "lane_halo": 0.654, "lane_taps": 1.0109, "mem_lut": 1.1057, "pe": 193.1078,
+            "pipe": 4.869, "shaping": 5.9218},
+    "ff": {"halo": 0.8556, "lane": 31.8071, "lane_halo": 0.0271, "pe": 252.8038, "pipe": 4.7429, "shaping": 1.3222,
+           "tree": 0.1346, "update": 2.5705},
+    "carry": {"halo": 0.0169, "lane": 39.573, "lane_halo": 0.0137, "mem_lut": 0.0363, "pe": 373.7448,
+              "shaping": 3.875, "tree": 0.2613},
 }
 
 
@@ -238,7 +255,7 @@ def _terms(p: dict[str, int], shape: dict | None) -> tuple[dict[str, float], dic
     """(:func:`features` plus the memories left to flip-flops and soft logic, the exact resources)."""
     d = derived(p)
     exact = {"dsp": d["P"] * d["G"] * dsp_blocks(d["CB"], d["OPW"]), "bram_blocks": 0, "bram_bits": 0, "lutram": 0}
-    f = features(p)
+    f = features(p, shape)
     f["mem_ff"] = f["mem_lut"] = 0.0
     for m in memories(p, shape):
         where = map_memory(m)

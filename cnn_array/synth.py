@@ -139,7 +139,8 @@ def _script(target: str, params: dict[str, int], with_netlist: bool) -> str:
     lines = [f"read_verilog -defer -I{RTL_DIR} {srcs}", f"hierarchy -top cnn_chip {chp}"]
     if target == "generic":
         lines += ["synth -top cnn_chip -run begin:coarse",   # generic synth keeps the hierarchy
-                  "tee -q -o mults.json stat -json",          # $mul cells: the hardware multipliers
+                  "proc", "opt -fast", "wreduce", "opt_clean",
+                  "tee -q -o mults.json stat -json",          # live $mul cells: the hardware multipliers
                   "synth -top cnn_chip -run coarse:fine",
                   "tee -q -o memories.il dump t:$mem_v2",
                   "tee -q -o macros.json stat -json",         # $mem_v2 cells: the RAM macros
@@ -247,8 +248,21 @@ def _pnr(target: str, part: Part, out: Path, clock_hz: float, timeout: float, se
     if target == "ecp5":
         cmd += ["--lpf-allow-unconstrained"]
     t0 = time.perf_counter()
-    res = _run(cmd, out, f"nextpnr-{target} on {part.name}", timeout)
+    try:
+        res = subprocess.run(cmd, cwd=out, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        raise ValueError(f"nextpnr-{target} on {part.name} did not finish in {timeout:.0f} s; raise --timeout "
+                         "or place a smaller configuration") from None
     (out / "pnr.log").write_text(res.stdout + res.stderr)
+    full = re.search(r"Unable to place cell '([^']+)', no BELs remaining to implement cell type '(\w+)'",
+                     res.stdout + res.stderr)
+    if res.returncode != 0 and full:        # the part has too few cells of a type: it does not fit
+        return {"part": part.name, "fmax_hz": None, "constraint_hz": float(clock_hz), "meets_constraint": False,
+                "fits": False, "seconds": round(time.perf_counter() - t0, 1), "seed": seed,
+                "does_not_fit": f"no {full.group(2)} left for {full.group(1)}", "utilisation": {}, "available": {}}
+    if res.returncode != 0:
+        tail = " | ".join((res.stdout + res.stderr).strip().splitlines()[-3:])
+        raise ValueError(f"nextpnr-{target} on {part.name} failed (exit {res.returncode}): {tail}")
     rep = json.loads((out / "pnr_report.json").read_text())
     fmax = rep.get("fmax", {})
     clk = max(fmax.values(), key=lambda v: v.get("achieved", 0.0)) if fmax else {}

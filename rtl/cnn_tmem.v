@@ -3,7 +3,7 @@
 // Lane ROMs (docs/rtl.md, "Memories"): PE k's lane g owns the file `tm_p<kk>_l<gg>.hex`, written
 // by cnn_array/rtl_verify.py from the `cnnchip export` images (coef.hex, self_coef.hex,
 // input_coef.hex): word (local cell * L + layer) * NG + group is the coefficient of tap
-// group * G + g of the layer's tap list (taps.hex) for that cell, 0 past the list. Each lane so
+// group * G + g of the layer's tap list (tp_l<gg>.hex) for that cell, 0 past the list. Each lane so
 // holds only its own stripe's cells and its own taps: a step reads one word per lane per cycle
 // and no word is stored twice. Space-invariant programs without input taps keep one cell (the
 // PE loads its coefficient registers from it). The other images are the export's own:

@@ -1,8 +1,8 @@
 // tb_cnn -- self-checking testbench of cnn_chip (not synthesizable: delays, files, $display).
 //
 // Reads, from the run directory, `cnn_config.vh` (the chip's parameters, STEPS and NFT, written
-// by cnn_array/rtl_verify.py) and the memory images: the export's *.hex, taps.hex / ntaps.hex
-// (the program's tap lists), x0.hex / w0.hex (initial state, addr = cell * L + layer) and
+// by cnn_array/rtl_verify.py) and the memory images: the export's *.hex, the lane ROMs and tap lists, ntaps.hex
+// (the tap-list lengths), x0.hex / w0.hex (initial state, addr = cell * L + layer) and
 // nwords.hex (the number of host words of each step: n_loads x L when the force words changed,
 // else 0) and forces.hex (those words, {cell * L + layer, force word}, in step order).
 // Then: reset, wait for the chip's initialisation, load the initial state, and for each of the

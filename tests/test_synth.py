@@ -118,24 +118,32 @@ def test_cnnchip_synth_small_configuration(tmp_path):
 
 @needs_yosys
 def test_place_and_route_reports_fmax(tmp_path, monkeypatch):
-    """nextpnr places a 4 x 4 x 2 plane with one PE and one multiplier on an ECP5 LFE5U-25F and
-    reports a positive Fmax; cnnchip run then quotes it against the chip's clock figure."""
+    """nextpnr places a 4 x 4 x 2 plane with one PE and one multiplier on an ECP5 LFE5UM-85F and
+    reports a positive Fmax; the record of it is what cnnchip run quotes against the chip's clock;
+    a part with too few I/O pins for the host interface is reported as not fitting, not as an error."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
     scene, chip = point_files("g12-4x4x2-p2k1-s18")
     (tmp_path / "s.yaml").write_text(scene)
     cp = tmp_path / "grid-g12-4x4x2-p2k1-s18.yaml"
     cp.write_text(chip)
     rc = main(["synth", str(tmp_path / "s.yaml"), "--chip", str(cp), "--pes", "1", "--target", "ecp5", "--pnr",
-               "--part", "LFE5U-25F", "--out", str(tmp_path / "out"), "--json", str(tmp_path / "k.json")])
+               "--part", "LFE5UM-85F", "--out", str(tmp_path / "out"), "--json", str(tmp_path / "k.json")])
     assert rc == 0
     doc = json.loads((tmp_path / "k.json").read_text())
-    assert doc["pnr.part"] == "LFE5U-25F" and doc["pnr.fits"] is True
+    assert doc["pnr.part"] == "LFE5UM-85F" and doc["pnr.fits"] is True
     assert math.isfinite(doc["pnr.fmax_hz"]) and 1e6 < doc["pnr.fmax_hz"] < 1e9
     report = (tmp_path / "out" / "report.md").read_text()
-    assert "Fmax" in report and ("holds" in report)
+    verdict = "holds" if doc["pnr.meets_constraint"] else "does **not** hold"
+    assert "Fmax" in report and f"200 MHz {verdict}" in report
     from cnn_array.synth import synthesis_record
     rec = synthesis_record("grid-g12-4x4x2-p2k1-s18", 2.0e8)
     assert rec is not None and rec["fmax_hz"] == doc["pnr.fmax_hz"] and rec["clock_holds"] == (rec["fmax_hz"] >= 2e8)
+    rc = main(["synth", str(tmp_path / "s.yaml"), "--chip", str(cp), "--pes", "1", "--target", "ecp5", "--pnr",
+               "--part", "LFE5U-25F", "--out", str(tmp_path / "small"), "--json", str(tmp_path / "s.json")])
+    assert rc == 0
+    small = json.loads((tmp_path / "s.json").read_text())
+    assert small["pnr.fits"] is False and "TRELLIS_IO" in small["pnr.does_not_fit"]
+    assert "does **not** fit" in (tmp_path / "small" / "report.md").read_text()
 
 
 def test_bad_synth_input_is_one_line(tmp_path, capsys):

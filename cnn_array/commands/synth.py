@@ -74,7 +74,11 @@ def _report(res, label: str, clock_hz: float, note: str) -> str:
         lines += ["Memories in block RAM: " + ", ".join(f"{m['memid'].lstrip(chr(92))} {m['depth']} x {m['width']}"
                                                        for m in res.memories[:12])
                   + (f" and {len(res.memories) - 12} more" if len(res.memories) > 12 else "") + ".", ""]
-    if res.pnr is not None:
+    if res.pnr is not None and not res.pnr["fits"] and res.pnr["fmax_hz"] is None:
+        p = res.pnr
+        lines += ["## Place and route", "", f"nextpnr on {p['part']} ({PARTS[p['part']].source}): the design does "
+                  f"**not** fit ({p['does_not_fit']}); no Fmax. Choose a larger part with --part.", ""]
+    elif res.pnr is not None:
         p = res.pnr
         part = PARTS[p["part"]]
         verdict = ("holds" if p["meets_constraint"] else "does **not** hold")
@@ -133,14 +137,16 @@ def run(args: argparse.Namespace) -> int:
     write_text_atomic(out / "report.md", _report(res, label, case.ma.clock_hz, note))
     if args.json:
         write_text_atomic(args.json, text)
-    if res.pnr is not None:
+    if res.pnr is not None and res.pnr["fmax_hz"] is not None:
         rec = record_path(case.name.split(" on ")[-1].split(" (")[0])
         rec.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(rec, text)
     t = res.total
     print(f"  {t['lut']} LUT, {t['carry']} carry, {t['ff']} FF, {t['dsp']} DSP, {t['bram_blocks']} block RAM "
           f"({t['bram_bits']} bits), {t['lutram']} LUT-RAM; {res.seconds:.0f} s")
-    if res.pnr is not None:
+    if res.pnr is not None and res.pnr["fmax_hz"] is None:
+        print(f"  {res.pnr['part']}: does not fit ({res.pnr['does_not_fit']})")
+    elif res.pnr is not None:
         p = res.pnr
         print(f"  {p['part']}: Fmax {p['fmax_hz'] / 1e6:.1f} MHz against {case.ma.clock_hz / 1e6:g} MHz "
               f"({'holds' if p['meets_constraint'] else 'does not hold'}), {'fits' if p['fits'] else 'does not fit'}")
