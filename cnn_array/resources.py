@@ -27,6 +27,8 @@ import math
 
 import numpy as np
 
+from cnn_array.rtl_verify import lane_entries
+
 __all__ = ["COEF", "derived", "dsp_blocks", "estimate", "features", "fit", "halo_lanes", "lane_roms", "map_memory",
            "memories",
            "program_shape", "reading_lanes"]
@@ -73,12 +75,7 @@ def reading_lanes(rom: np.ndarray, ntaps: np.ndarray, G: int, HW: int = 0) -> in
     a lane whose taps include a template tap (type 3) reads u, and so do the first HW lanes (the
     halo sender); lanes whose neighbour addresses are the same in every (layer, group) share one
     copy (a synthesizer merges the identical memories)."""
-    L, tmax = rom.shape
-    ng = -(-tmax // G)
-    pad = np.zeros((L, ng * G), np.int64)
-    pad[:, :tmax] = rom
-    pad[np.arange(ng * G)[None, :] >= ntaps[:, None]] = 0
-    ent = pad.reshape(L, ng, G)
+    ent = lane_entries(rom, ntaps, G)
     sigs = set()
     for g in range(G):
         if g < HW or ((ent[:, :, g] & 3) == 3).any():
@@ -89,12 +86,7 @@ def reading_lanes(rom: np.ndarray, ntaps: np.ndarray, G: int, HW: int = 0) -> in
 def halo_lanes(rom: np.ndarray, ntaps: np.ndarray, G: int) -> int:
     """Lanes that can read a neighbour PE's column: those holding a template tap whose slot is in
     the left or right column of the 3 x 3 stencil (the others never select a halo word)."""
-    L, tmax = rom.shape
-    ng = -(-tmax // G)
-    pad = np.zeros((L, ng * G), np.int64)
-    pad[:, :tmax] = rom
-    pad[np.arange(ng * G)[None, :] >= ntaps[:, None]] = 0
-    ent = pad.reshape(L, ng, G)
+    ent = lane_entries(rom, ntaps, G)
     side = ((ent & 3) == 3) & ((((ent >> 8) & 15) % 3) != 1)
     return int(side.any(axis=(0, 1)).sum())
 

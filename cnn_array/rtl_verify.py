@@ -382,21 +382,27 @@ def _image(path: Path, name: str, words: np.ndarray, width: int, layout: str) ->
     write_bytes_atomic(path, hex_image(mem))
 
 
-def _lanes(params: dict[str, int], rom: np.ndarray, ntaps: np.ndarray) -> tuple[int, int, np.ndarray]:
-    """(G, NG, tap-list words as [layer, group, lane], 0 past each list)."""
-    L, K, W = params["L"], params["K"], params["W"]
-    G = W if params["SV"] and W < K else K
-    ng = -(-rom.shape[1] // G)
+def lane_entries(rom: np.ndarray, ntaps: np.ndarray, G: int) -> np.ndarray:
+    """The tap-list words of :func:`tap_lists` as issued by G lanes: ``[layer, group, lane]`` (tap
+    ``group * G + lane``), 0 past each list."""
+    L, tmax = rom.shape
+    ng = -(-tmax // G)
     pad = np.zeros((L, ng * G), np.int64)
-    pad[:, :rom.shape[1]] = rom
+    pad[:, :tmax] = rom
     pad[np.arange(ng * G)[None, :] >= ntaps[:, None]] = 0
-    return G, ng, pad.reshape(L, ng, G)
+    return pad.reshape(L, ng, G)
+
+
+def _lanes(params: dict[str, int], rom: np.ndarray, ntaps: np.ndarray) -> tuple[int, np.ndarray]:
+    """(G, :func:`lane_entries`) of the RTL parameters."""
+    G = params["W"] if params["SV"] and params["W"] < params["K"] else params["K"]
+    return G, lane_entries(rom, ntaps, G)
 
 
 def lane_taps(params: dict[str, int], rom: np.ndarray, ntaps: np.ndarray) -> dict[str, np.ndarray]:
     """Each lane's share of the tap lists, ``{tp_l<gg>.hex: words}``: word ``layer * NG + group`` is
     ``s << 8 | q << 2 | type`` of tap ``group * G + lane`` (0 past the list), read by ``rtl/cnn_pe.v``."""
-    G, _, ent = _lanes(params, rom, ntaps)
+    G, ent = _lanes(params, rom, ntaps)
     return {f"tp_l{g:02d}.hex": (ent[:, :, g] & 0xFFF).ravel() for g in range(G)}
 
 
@@ -407,7 +413,7 @@ def lane_images(prog: Program, params: dict[str, int], rom: np.ndarray, ntaps: n
     coef / self_coef / input_coef memories (:func:`templates.export.memories`)."""
     rows, cols = prog.grid
     L, P = params["L"], params["P"]
-    G, _, ent = _lanes(params, rom, ntaps)                      # [layer, group, lane]
+    G, ent = _lanes(params, rom, ntaps)                         # [layer, group, lane]
     every_cell = bool(params["SV"] or params["HAS_INPUT"])
     mems = {m.name: m for m in memories(prog)[0]}
     typ, off = ent & 3, ent >> 12
