@@ -16,7 +16,7 @@ import time
 
 from .common import Results
 from cnn_array import resources
-from cnn_array.synth_grid import GRID, point_inputs, synthesize_point
+from cnn_array.synth_grid import POINTS, point_inputs, synthesize_point
 
 RESOURCES = ("lut", "ff", "carry", "dsp", "bram_blocks", "bram_bits", "lutram")
 
@@ -27,7 +27,7 @@ def _rel(model: float, real: float) -> float:
 
 def run(quick: bool = False) -> Results:
     res = Results("synth")
-    names = list(GRID)[:4] if quick else list(GRID)
+    names = list(POINTS)[:4] if quick else list(POINTS)
     points = [synthesize_point(n) for n in names]
     inputs = [point_inputs(n) for n in names]
     t0 = time.perf_counter()

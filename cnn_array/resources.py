@@ -29,7 +29,7 @@ import numpy as np
 
 from cnn_array.rtl_verify import lane_entries
 
-__all__ = ["COEF", "derived", "dsp_blocks", "estimate", "features", "fit", "halo_lanes", "lane_roms", "map_memory",
+__all__ = ["COEF", "derived", "dsp_blocks", "estimate", "features", "fit", "halo_layers", "lane_roms", "map_memory",
            "memories",
            "program_shape", "reading_lanes"]
 
@@ -83,12 +83,14 @@ def reading_lanes(rom: np.ndarray, ntaps: np.ndarray, G: int, HW: int = 0) -> in
     return len(sigs) + max(HW - G, 0)             # halo-sender copies past the lanes
 
 
-def halo_lanes(rom: np.ndarray, ntaps: np.ndarray, G: int) -> int:
-    """Lanes that can read a neighbour PE's column: those holding a template tap whose slot is in
-    the left or right column of the 3 x 3 stencil (the others never select a halo word)."""
+def halo_layers(rom: np.ndarray, ntaps: np.ndarray, G: int) -> int:
+    """Halo layers the lanes can select, summed over lanes: for each lane, the distinct source
+    layers q of its template taps in the left or right column of the 3 x 3 stencil (a lane selects
+    among M rows of each such layer's halo column; the others never read the halo)."""
     ent = lane_entries(rom, ntaps, G)
     side = ((ent & 3) == 3) & ((((ent >> 8) & 15) % 3) != 1)
-    return int(side.any(axis=(0, 1)).sum())
+    q = (ent >> 2) & 63
+    return int(sum(len(set(q[:, :, g][side[:, :, g]].tolist())) for g in range(G)))
 
 
 def lane_roms(images: dict[str, np.ndarray], P: int, width: int) -> list[list[int]]:
@@ -122,7 +124,7 @@ def program_shape(case, params: dict[str, int]) -> dict:
         export(case.program, tmp, formats=("json",))
         rom, ntaps = tap_lists(case.program, json.loads((Path(tmp) / "manifest.json").read_text()))
     return {"u_copies": reading_lanes(rom, ntaps, d["G"], d["HW"] if d["P"] > 1 else 0),
-            "halo_lanes": halo_lanes(rom, ntaps, d["G"]),
+            "halo_layers": halo_layers(rom, ntaps, d["G"]),
             "lane_roms": lane_roms(lane_images(case.program, params, rom, ntaps), d["P"], d["CB"])}
 
 
@@ -208,18 +210,19 @@ def dsp_blocks(a_bits: int, b_bits: int) -> int:
 
 def features(p: dict[str, int], shape: dict | None = None) -> dict[str, float]:
     """The structural counts the calibrated resources are linear in (whole chip). U = min(G, TMAX)
-    lanes ever issue a tap; the others' operand logic goes (their multipliers stay); H of them can
-    select a halo word (``shape["halo_lanes"]``, default U)."""
+    lanes ever issue a tap; the others' operand logic goes (their multipliers stay); the lanes select
+    among H halo columns in all (``shape["halo_layers"]``, default U L)."""
     d = derived(p)
     P, K = d["P"], d["K"]
     U = min(d["G"], d["TMAX"])
-    H = (shape or {}).get("halo_lanes", U)
+    H = (shape or {}).get("halo_layers", U * d["L"])
     halo = d["HALO"] * d["SB"] * 2 if P > 1 else 0              # both halo buffers, bits
+    column = d["ROWS"] * d["SB"] * 2 if P > 1 else 0            # one layer's column on both sides
     return {
         "pe": float(P),                                          # per-PE control and issue logic
         "lane": float(P * U),                                    # per lane: decode, boundary rules
         "lane_taps": float(P * U * d["L"] * d["NG"] * 12),       # its share of the tap lists
-        "lane_halo": float(P * H * halo),                        # the halo words a lane can select
+        "lane_halo": float(P * H * column),                      # the halo words the lanes can select
         "operand": float(P * U * (d["OPW"] + d["CB"])),          # operand / coefficient select
         "tree": float(P * K * d["AW"]),                          # adder tree and accumulator
         "update": float(P * (d["AB"] + d["SB"] + d["VB"])),     # round / saturate stage
@@ -231,15 +234,16 @@ def features(p: dict[str, int], shape: dict | None = None) -> dict[str, float]:
 
 #: Calibrated coefficients per resource over :func:`features` plus the memories left to soft logic
 #: (``mem_lut``, LUTs per 16 ROM bits) and flip-flops (``mem_ff``, bits): fitted by :func:`fit` on the
-#: 13 points of cnn_array.synth_grid against Yosys 0.71 ``synth_ecp5`` (``cnnchip bench synth``
-#: prints a refit beside them; docs/synthesis.md has the errors).
+#: 15 points of cnn_array.synth_grid.POINTS (13 grid points, the shipped Fig. 3 and Fig. 4 programs)
+#: against Yosys 0.71 ``synth_ecp5`` (``cnnchip bench synth`` prints a refit beside them;
+#: docs/synthesis.md has the errors).
 COEF: dict[str, dict[str, float]] = {
-    "lut": {"halo": 1.4333, "lane_halo": 0.654, "lane_taps": 1.0109, "mem_lut": 1.1057, "pe": 193.1078,
-            "pipe": 4.869, "shaping": 5.9218},
-    "ff": {"halo": 0.8556, "lane": 31.8071, "lane_halo": 0.0271, "pe": 252.8038, "pipe": 4.7429, "shaping": 1.3222,
-           "tree": 0.1346, "update": 2.5705},
-    "carry": {"halo": 0.0169, "lane": 39.573, "lane_halo": 0.0137, "mem_lut": 0.0363, "pe": 373.7448,
-              "shaping": 3.875, "tree": 0.2613},
+    "lut": {"lane": 28.3545, "lane_halo": 1.19, "lane_taps": 0.6107, "mem_lut": 0.3869, "operand": 3.1376,
+            "pe": 616.9046, "shaping": 2.906, "tree": 0.0018},
+    "ff": {"halo": 0.8925, "lane": 26.5108, "lane_halo": 0.0379, "mem_lut": 0.0944, "pe": 238.2848, "pipe": 3.458,
+           "shaping": 1.3607, "tree": 0.7857, "update": 2.7833},
+    "carry": {"lane": 42.0149, "lane_halo": 0.0223, "mem_lut": 0.028, "pe": 367.0711, "shaping": 3.7911,
+              "tree": 0.2635},
 }
 
 

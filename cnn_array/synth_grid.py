@@ -2,12 +2,13 @@
 
 Each point is a small plane scene (rows x cols grid, L = dim layers, second order navier) on a chip
 derived from falcon-fpga with its own word lengths, rounding and overflow modes, PEs and multipliers,
-so the grid spans word lengths 8-24, K = 1-9, P = 1-4, five rounding and two overflow modes and
-memories from distributed to block RAM. :func:`synthesize_point` synthesizes one point (cached by
+so the grid spans word lengths 8-24, K = 1-9, P = 1-4, six rounding and two overflow modes and
+memories from distributed to block RAM; and the shipped Fig. 3 and Fig. 4 programs on falcon-fpga
+(:data:`SCENES`), the configurations users synthesize. :func:`synthesize_point` synthesizes one point (cached by
 the configuration, the RTL sources and the tool version, so a rerun resumes); the benchmark
 ``cnnchip bench synth`` runs them all and compares :mod:`cnn_array.resources` with them.
 
-Public API: :data:`GRID`, :func:`point_files`, :func:`point_case`, :func:`point_inputs`,
+Public API: :data:`GRID`, :data:`SCENES`, :data:`POINTS`, :func:`point_files`, :func:`point_case`, :func:`point_inputs`,
 :func:`synthesize_point`, :func:`cache_dir`.
 """
 from __future__ import annotations
@@ -24,7 +25,7 @@ from cnn_array.rtl_verify import RTL_DIR, RTL_SOURCES, RtlCase, case_from_scene
 from cnn_array.synth import COUNTING
 from templates.atomic import write_text_atomic
 
-__all__ = ["cache_dir", "GRID", "point_case", "point_files", "point_inputs", "synthesize_point"]
+__all__ = ["cache_dir", "GRID", "point_case", "point_files", "point_inputs", "POINTS", "SCENES", "synthesize_point"]
 
 #: name -> (rows, cols, layers, P, K, state, coef, velocity, acc_bits, rounding, overflow, noise shaping)
 GRID = {
@@ -43,6 +44,12 @@ GRID = {
     "g12-4x4x2-p2k1-s18": (4, 4, 2, 2, 1, "s18.14", "s18.16", "s18.22", 48, "half_even", "saturate", "none"),
     "g13-20x20x3-p4k9-s18": (20, 20, 3, 4, 9, "s18.14", "s18.16", "s18.22", 48, "half_even", "saturate", "none"),
 }
+#: shipped scenes on shipped chips: name -> (scene, chip); their programs are what users synthesize
+SCENES = {
+    "s01-fig3-ellipsoid-falcon": ("fig3-ellipsoid", "falcon-fpga"),
+    "s02-fig4-shoe-falcon": ("fig4-shoe", "falcon-fpga"),
+}
+POINTS = (*GRID, *SCENES)
 
 
 def cache_dir() -> Path:
@@ -73,7 +80,9 @@ def point_files(name: str) -> tuple[str, str]:
 
 
 def point_case(name: str) -> RtlCase:
-    """The RTL case of grid point ``name``."""
+    """The RTL case of grid point ``name`` (a :data:`GRID` or :data:`SCENES` name)."""
+    if name in SCENES:
+        return case_from_scene(SCENES[name][0], 1, chip=SCENES[name][1])
     scene, chip = point_files(name)
     with tempfile.TemporaryDirectory() as tmp:
         sp, cp = Path(tmp) / f"{name}.yaml", Path(tmp) / f"grid-{name}.yaml"
@@ -94,7 +103,7 @@ def point_inputs(name: str) -> tuple[dict[str, int], dict]:
 
 
 def _key(name: str, target: str) -> str:
-    h = hashlib.sha256(repr((GRID[name], target)).encode())
+    h = hashlib.sha256(repr((GRID.get(name) or SCENES[name], target)).encode())
     for s in (*RTL_SOURCES, "cnn_fixed.vh"):
         h.update((RTL_DIR / s).read_bytes())
     h.update(f"counting {COUNTING}".encode())                        # how the resources are counted
