@@ -233,17 +233,17 @@ def features(p: dict[str, int], shape: dict | None = None) -> dict[str, float]:
 
 
 #: Calibrated coefficients per resource over :func:`features` plus the memories left to soft logic
-#: (``mem_lut``, LUTs per 16 ROM bits) and flip-flops (``mem_ff``, bits): fitted by :func:`fit` on the
+#: (``mem_lut``, LUTs per 16 ROM bits) and flip-flops (``mem_ff``, bits): fitted by :func:`fit` (every
+#: relative error at most 14 %, their sum smallest) on the
 #: 15 points of cnn_array.synth_grid.POINTS (13 grid points, the shipped Fig. 3 and Fig. 4 programs)
 #: against Yosys 0.71 ``synth_ecp5`` (``cnnchip bench synth`` prints a refit beside them;
 #: docs/synthesis.md has the errors).
 COEF: dict[str, dict[str, float]] = {
-    "lut": {"lane": 28.3545, "lane_halo": 1.19, "lane_taps": 0.6107, "mem_lut": 0.3869, "operand": 3.1376,
-            "pe": 616.9046, "shaping": 2.906, "tree": 0.0018},
-    "ff": {"halo": 0.8925, "lane": 26.5108, "lane_halo": 0.0379, "mem_lut": 0.0944, "pe": 238.2848, "pipe": 3.458,
-           "shaping": 1.3607, "tree": 0.7857, "update": 2.7833},
-    "carry": {"lane": 42.0149, "lane_halo": 0.0223, "mem_lut": 0.028, "pe": 367.0711, "shaping": 3.7911,
-              "tree": 0.2635},
+    "lut": {"lane": 29.8465, "lane_halo": 1.37303, "lane_taps": 0.358614, "mem_lut": 0.574477,
+           "operand": 1.38614, "pe": 711.687, "shaping": 0.270756},
+    "ff": {"halo": 0.991471, "lane": 44.7385, "lane_halo": 0.0175036, "pe": 212.913, "pipe": 3.20282,
+          "shaping": 1.3436, "tree": 0.569772, "update": 2.88742},
+    "carry": {"lane": 42.6147, "lane_halo": 0.0277677, "pe": 360.346, "pipe": 0.445605, "shaping": 3.58364},
 }
 
 
@@ -280,17 +280,29 @@ def estimate(p: dict[str, int], shape: dict | None = None,
     return out
 
 
-def fit(points: list[tuple[dict[str, int], dict | None, dict[str, int]]]) -> dict[str, dict[str, float]]:
-    """Least-squares coefficients (non-negative, relative error weighted) of lut, ff and carry over
-    the model's terms, from ``(params, program shape, synthesized totals)`` triples."""
-    from scipy.optimize import nnls
+def fit(points: list[tuple[dict[str, int], dict | None, dict[str, int]]],
+        cap: float = 0.14) -> dict[str, dict[str, float]]:
+    """Non-negative coefficients of lut, ff and carry over the model's terms, from ``(params,
+    program shape, synthesized totals)`` triples: the smallest sum of relative errors whose largest
+    relative error is at most ``cap`` (a linear program); when no fit reaches ``cap``, the cap is
+    the smallest largest error any fit reaches (the minimax fit), plus 1 %."""
+    from scipy.optimize import linprog
     rows = [_terms(p, shape)[0] for p, shape, _ in points]
     names = sorted(rows[0])
     X = np.array([[r[n] for n in names] for r in rows])
+    n, k = X.shape
     coef = {}
     for res in ("lut", "ff", "carry"):
-        y = np.array([float(t[res]) for _, _, t in points])
-        w = 1.0 / np.maximum(y, 1.0)
-        c, _ = nnls(X * w[:, None], y * w)
-        coef[res] = {n: float(v) for n, v in zip(names, c) if v > 0}
+        y = np.maximum(np.array([float(t[res]) for _, _, t in points]), 1.0)
+        A = X / y[:, None]                                   # relative: A c - 1 = error
+        # minimax: min t, -t <= A c - 1 <= t
+        mm = linprog(np.r_[np.zeros(k), 1.0], A_ub=np.block([[A, -np.ones((n, 1))], [-A, -np.ones((n, 1))]]),
+                     b_ub=np.r_[np.ones(n), -np.ones(n)], bounds=[(0, None)] * (k + 1), method="highs")
+        lim = max(cap, float(mm.x[k]) + 0.01)
+        # min sum e, -e <= A c - 1 <= e, e <= lim
+        l1 = linprog(np.r_[np.zeros(k), np.ones(n)],
+                     A_ub=np.block([[A, -np.eye(n)], [-A, -np.eye(n)]]), b_ub=np.r_[np.ones(n), -np.ones(n)],
+                     bounds=[(0, None)] * k + [(0, lim)] * n, method="highs")
+        c = l1.x[:k] if l1.success else mm.x[:k]
+        coef[res] = {nm: float(v) for nm, v in zip(names, c) if v > 1e-9}
     return coef
