@@ -131,12 +131,12 @@ class SynthResult:
 
 
 def _script(target: str, params: dict[str, int], with_netlist: bool) -> str:
-    """The Yosys script: read the RTL, set the parameters, synthesize keeping the hierarchy (so each
-    module is counted), record the memories that go to block RAM, write statistics (and a flat
-    netlist for nextpnr)."""
-    srcs = " ".join(str(RTL_DIR / s) for s in RTL_SOURCES)
+    """The Yosys script (run in the work folder, sources under ``rtl/``): read the RTL, set the
+    parameters, synthesize keeping the hierarchy (so each module is counted), record the memories
+    that go to block RAM, write statistics (and a flat netlist for nextpnr)."""
+    srcs = " ".join(f"rtl/{s}" for s in RTL_SOURCES)
     chp = " ".join(f"-chparam {k} {v}" for k, v in params.items() if k not in ("STEPS", "NFT"))
-    lines = [f"read_verilog -defer -I{RTL_DIR} {srcs}", f"hierarchy -top cnn_chip {chp}"]
+    lines = [f"read_verilog -defer -Irtl {srcs}", f"hierarchy -top cnn_chip {chp}"]
     if target == "generic":
         lines += ["synth -top cnn_chip -run begin:coarse",   # generic synth keeps the hierarchy
                   "proc", "opt -fast", "wreduce", "opt_clean",
@@ -302,6 +302,11 @@ def synthesize(case: RtlCase, target: str, out_dir: str | Path, pnr: bool = Fals
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     params = prepare(case, out)
+    # the sources travel with the run: the WebAssembly tools see the working folder for certain,
+    # not every absolute path (a sandbox may leave /tmp out), and the folder reruns on its own
+    (out / "rtl").mkdir(exist_ok=True)
+    for name in (*RTL_SOURCES, "cnn_fixed.vh"):
+        shutil.copyfile(RTL_DIR / name, out / "rtl" / name)
     (out / "synth.ys").write_text(_script(target, params, pnr))
     exe = tool("yosys")
     t0 = time.perf_counter()

@@ -177,7 +177,9 @@ def _wait_points(d: Path, n: int, proc: subprocess.Popen, timeout: float = 120) 
 
 def test_interrupted_and_killed_sweep_reruns_to_every_point_exactly_once(tmp_path, capsys):
     grid = tmp_path / "grid.yaml"
-    grid.write_text(f"scene: fig3-ellipsoid\nduration: {T_END}\nsweeps:\n  - name: w\n    chip: ideal-s28\n"
+    # points long enough (10 x the other tests' transient) that the signals land mid-sweep: with a warm
+    # cache a short point takes milliseconds, and the sweep could finish before the Ctrl-C arrives
+    grid.write_text(f"scene: fig3-ellipsoid\nduration: {10 * T_END}\nsweeps:\n  - name: w\n    chip: ideal-s28\n"
                     "    state_bits: [14, 15, 16, 17, 18, 19, 20, 21, 22, 23]\n")
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "cnn_array", "study", "quantization", "--grid", str(grid), "--out", str(out),
