@@ -175,17 +175,22 @@ def _wait_points(d: Path, n: int, proc: subprocess.Popen, timeout: float = 120) 
     raise AssertionError("sweep made no progress")
 
 
+def _default_sigint() -> None:
+    """In the child before exec: Ctrl-C back to its default (a shell runs background jobs with
+    SIGINT ignored, and Python keeps an inherited SIG_IGN instead of raising KeyboardInterrupt)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_interrupted_and_killed_sweep_reruns_to_every_point_exactly_once(tmp_path, capsys):
     grid = tmp_path / "grid.yaml"
-    # points long enough (10 x the other tests' transient) that the signals land mid-sweep: with a warm
-    # cache a short point takes milliseconds, and the sweep could finish before the Ctrl-C arrives
-    grid.write_text(f"scene: fig3-ellipsoid\nduration: {10 * T_END}\nsweeps:\n  - name: w\n    chip: ideal-s28\n"
+    grid.write_text(f"scene: fig3-ellipsoid\nduration: {T_END}\nsweeps:\n  - name: w\n    chip: ideal-s28\n"
                     "    state_bits: [14, 15, 16, 17, 18, 19, 20, 21, 22, 23]\n")
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "cnn_array", "study", "quantization", "--grid", str(grid), "--out", str(out),
            "--workers", "1"]
     # Ctrl-C (SIGINT to the parent) after two points: it says what is done and what is missing
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=_env(), stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=_env(), stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            preexec_fn=_default_sigint)
     _wait_points(out, 2, proc)
     proc.send_signal(signal.SIGINT)
     err = proc.communicate(timeout=120)[1]
