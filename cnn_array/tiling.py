@@ -434,6 +434,26 @@ class _Tiled:
         s = s[(s - k0) % every == 0]
         return (s - k0) // every - 1, s - a - 1
 
+    @staticmethod
+    def _write_back(state, st, tile: Tile) -> np.ndarray:
+        """Copy the tile's owned cells (words, remainders, events) from its window state ``st`` into
+        the whole ``state``; returns their event counts."""
+        own, owned = tile.own, tile.owned
+        state.x[:, owned] = st.x[:, own]
+        state.w[:, owned] = st.w[:, own]
+        state.e[:, :, owned] = st.e[:, :, own]
+        got = st.events_per_cell[own]
+        state.events_per_cell[owned] += got
+        return got
+
+    @staticmethod
+    def _put_trace(tu: np.ndarray, tw: np.ndarray, rows: np.ndarray, pos: np.ndarray, at: np.ndarray,
+                   ru: np.ndarray, rw: np.ndarray) -> None:
+        """Write a tile's trace rows ``at`` of its traced cells into the call's trace at ``rows``, ``pos``."""
+        if rows.size and pos.size:
+            tu[rows[:, None], :, pos[None, :]] = np.moveaxis(ru[at], 1, 2)
+            tw[rows[:, None], :, pos[None, :]] = np.moveaxis(rw[at], 1, 2)
+
     def _traced(self, tile: Tile, tc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(positions in ``tc``, window indices) of the traced cells this tile owns."""
         if not tc.size:
@@ -478,16 +498,8 @@ class TiledModel(_Tiled):
                 llc, llw = self._loads(tile, lc, lw[a - k0:b - k0])
                 pos, loc = self._traced(tile, tc)
                 ru, rw_ = eng.advance(st, b - a, llc, llw, 1 if rows.size and pos.size else 0, loc)
-                own, owned = tile.own, tile.owned
-                state.x[:, owned] = st.x[:, own]
-                state.w[:, owned] = st.w[:, own]
-                state.e[:, :, owned] = st.e[:, :, own]
-                got = st.events_per_cell[own]
-                state.events_per_cell[owned] += got
-                ev[b - k0 - 1] += int(got.sum())
-                if rows.size and pos.size:
-                    tu[rows[:, None], :, pos[None, :]] = np.moveaxis(ru[at][:, :, :], 1, 2)
-                    tw[rows[:, None], :, pos[None, :]] = np.moveaxis(rw_[at][:, :, :], 1, 2)
+                ev[b - k0 - 1] += int(self._write_back(state, st, tile).sum())
+                self._put_trace(tu, tw, rows, pos, at, ru, rw_)
         state.book(steps, ev)
         return tu, tw
 
@@ -537,12 +549,7 @@ class TiledCycleModel(_Tiled):
                 llc, llw = self._loads(tile, lc, lw[a - k0:b - k0])
                 pos, loc = self._traced(tile, tc)
                 tr = cm.advance(st, b - a, llc, llw, trace_every=1 if rows.size and pos.size else 0, trace_cells=loc)
-                own, owned = tile.own, tile.owned
-                state.x[:, owned] = st.x[:, own]
-                state.w[:, owned] = st.w[:, own]
-                state.e[:, :, owned] = st.e[:, :, own]
-                got = st.events_per_cell[own]
-                state.events_per_cell[owned] += got
+                got = self._write_back(state, st, tile)
                 part = tr.rec.copy()
                 part[:, _E] = 0
                 part[-1, _E] = int(got.sum())
@@ -552,9 +559,7 @@ class TiledCycleModel(_Tiled):
                 part[0, _W] += tile.words_in
                 part[-1, _W] += tile.words_out
                 rec[a - k0:b - k0] += part
-                if rows.size and pos.size:
-                    tu[rows[:, None], :, pos[None, :]] = np.moveaxis(tr.trace_u[at], 1, 2)
-                    tw[rows[:, None], :, pos[None, :]] = np.moveaxis(tr.trace_w[at], 1, 2)
+                self._put_trace(tu, tw, rows, pos, at, tr.trace_u, tr.trace_w)
         state.steps += steps
         state.events_per_step.extend(rec[:, _E].tolist())
         return CycleTrace(rec, ma.clock_hz, ma.pes, ma.multipliers_per_pe, None, None, tu, tw)
