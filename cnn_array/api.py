@@ -70,8 +70,9 @@ def run_template(name: str, image: np.ndarray | str | Path, *, model: str = "fix
     array in [-1, 1] with black = +1, or an image file) and return the output image in [-1, 1].
 
     ``model``: fixed (default, bit-exact on the chip), float, exact, cycle or analog; ``chip``:
-    default falcon-fpga, or ace16k for the analog model.
+    default falcon-fpga, or ace16k for the analog model. The output only: the level's figures
+    (tile plan, cycles) are left out; ``run_scene`` or ``cnnchip run`` report them.
     """
     chip = chip or ("ace16k" if model == "analog" else "falcon-fpga")
     sc = image_scene(name, image, chip=chip, model=model, integrator=integrator)
-    return run_scene(sc).u
+    return run_scene(sc, figures=False).u

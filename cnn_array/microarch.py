@@ -6,13 +6,12 @@ Verilog in ``rtl/``) is docs/microarch.md; this module is its executable closed 
 from __future__ import annotations
 
 import math
-import weakref
 from dataclasses import dataclass
 
 import numpy as np
 
 from cnn_array.schema import Doc
-from templates.program import Program
+from templates.program import Program, known_invariant, space_variant, taps_used
 
 __all__ = ["active_taps", "bus_cycles", "MicroArch", "readback_cycles", "space_variant", "step_cycles", "StepCycles",
            "stripes"]
@@ -64,31 +63,18 @@ def stripes(cols: int, pes: int) -> list[tuple[int, int]]:
 def active_taps(prog: Program) -> np.ndarray:
     """(L,) multiplies per cell update of each layer: taps non-zero for some cell, + self, + input."""
     L = prog.n_layers
-    nz = (prog.coef != 0).any(axis=2)                       # (L, L, S): tap used by some cell
+    nz = taps_used(prog)                                    # (L, L, S): tap used by some cell
     taps = nz.reshape(L, -1).sum(axis=1)
     self_t = (prog.self_coef != 0).any(axis=1).astype(int)  # (L,)
     inp = int((prog.input_coef != 0).any()) if prog.kind == "second_order" else 0
     return taps + self_t + inp
 
 
-_SPACE_VARIANT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()     # Program -> bool, computed once
-
-
-def space_variant(prog: Program) -> bool:
-    """Whether any tap differs between cells (then coefficients stream from template memory)."""
-    v = _SPACE_VARIANT.get(prog)
-    if v is None:
-        c = np.where(prog.nbr[None, None] >= 0, prog.coef, prog.coef[:, :, :1])
-        v = bool((c != c[:, :, :1]).any() or (prog.self_coef != prog.self_coef[:, :1]).any())
-        _SPACE_VARIANT[prog] = v
-    return v
-
-
 def window_of(parent: Program, window: Program) -> None:
     """Record that ``window`` holds a window of ``parent``'s cells with the same taps (absent taps
     zeroed): a window of a space-invariant program is space-invariant, so it is not checked again."""
     if not space_variant(parent):
-        _SPACE_VARIANT[window] = False
+        known_invariant(window)
 
 
 @dataclass(frozen=True)

@@ -57,7 +57,8 @@ class RunResult:
 
 def run_scene(sc: Scene, model: str | None = None, force_unstable: bool = False, progress: bool = False,
               vcd: str | None = None, problem: Problem | None = None, announce: Callable[[], None] | None = None,
-              tol: float = DEFAULT_TOL, accept_imprecise: bool = False, **options) -> RunResult:
+              tol: float = DEFAULT_TOL, accept_imprecise: bool = False, figures: bool = True,
+              **options) -> RunResult:
     """Run ``sc`` on level ``model`` (default: the scene's) and return the result (nothing written).
 
     ``vcd``: with the cycle model, write the waveform of the first steps to this file;
@@ -70,7 +71,8 @@ def run_scene(sc: Scene, model: str | None = None, force_unstable: bool = False,
     a predicted static error above ``tol`` (relative to the largest static displacement), loads
     that quantize to zero or a saturating static response are refused in one line, unless
     ``accept_imprecise`` (then they are warnings). ``tol`` is also the residual tolerance of
-    ``until: steady``.
+    ``until: steady``. ``figures=False`` leaves the level's own figures (``Level.report``: the
+    tile plan, cycles) out of the report, for callers that want the words only.
     """
     t0 = time.perf_counter()
     model = model or sc.model
@@ -115,7 +117,8 @@ def run_scene(sc: Scene, model: str | None = None, force_unstable: bool = False,
                   label=f"{sc.name} [{level.name}]")
     st = out.state
     report["left_out"] += level.left_out(st)
-    report.update(level.report(st))
+    if figures:
+        report.update(level.report(st))
     report["steps"] = out.steps
     if out.stopped:
         report["stopped"] = out.stopped

@@ -47,7 +47,7 @@ from cnn_array.microarch import MicroArch, StepCycles, active_taps, bus_cycles, 
 from cnn_array.models.fixed import FixedState, load_arrays, trace_buffers
 from templates.program import Program, grid_boundary, grid_table
 
-__all__ = ["EXACT_CANDIDATES", "K_MAX", "plan", "Tile", "TiledCycleModel", "TiledModel", "TilePlan",
+__all__ = ["EXACT_CANDIDATES", "K_MAX", "plan", "refusal", "Tile", "TiledCycleModel", "TiledModel", "TilePlan",
            "window_program"]
 
 K_MAX = 32               # largest halo (= steps per round) the planner tries, cells
@@ -123,6 +123,12 @@ class TilePlan:
             out.append((a, b))
             a = b
         return out
+
+    def moved(self, rounds: int) -> dict:
+        """What ``rounds`` rounds move over the host bus: {"rounds", "transfer_words_total"} (the
+        templates loaded once included)."""
+        per_round = sum(t.words_in + t.words_out for t in self.tiles)
+        return {"rounds": rounds, "transfer_words_total": rounds * per_round + self.setup_words}
 
     def round_cycles(self, steps: int, force_words: np.ndarray | None = None) -> int:
         """Closed-form cycles of a round of ``steps`` steps: per tile, the load, the steps (with
@@ -333,16 +339,22 @@ def _estimate(rw, ro, cw, co, words, cycles, k):
     return total / k
 
 
-def _candidates(prog: Program, ma: MicroArch, mem: ChipMemory, rules: tuple[str, str],
-                ks: range) -> list[tuple[float, int, int, int]]:
-    """(estimated cycles per step, k, nr, nc) of the fitting splits: for each halo k and row count
-    nr, the fewest tile columns that fit (more columns only add halo)."""
+def _search(prog: Program, ma: MicroArch, mem: ChipMemory, rules: tuple[str, str]) -> _Search:
+    """What the fit checks and estimates of ``prog`` on the chip need (``_Search``)."""
     M, N = prog.grid
     T = active_taps(prog)
     issue = -(-T // ma.multipliers_per_pe)
     cyc = np.maximum(issue, -(-T // ma.template_words_per_cycle)) if space_variant(prog) else issue
-    se = _Search(M, N, (rules[0] == "wrap", rules[1] == "wrap"), cell_words(prog), int(cyc.sum()), prog.n_layers,
-                 ma, mem)
+    return _Search(M, N, (rules[0] == "wrap", rules[1] == "wrap"), cell_words(prog), int(cyc.sum()), prog.n_layers,
+                   ma, mem)
+
+
+def _candidates(prog: Program, ma: MicroArch, mem: ChipMemory, rules: tuple[str, str],
+                ks: range) -> list[tuple[float, int, int, int]]:
+    """(estimated cycles per step, k, nr, nc) of the fitting splits: for each halo k and row count
+    nr, the fewest tile columns that fit (more columns only add halo)."""
+    M = prog.grid[0]
+    se = _search(prog, ma, mem, rules)
     out = []
     for k in ks:
         nc = None
@@ -399,9 +411,31 @@ def plan(prog: Program, ma: MicroArch, memory: ChipMemory | None, halo: int | No
     return _plan(prog, ma, memory, halo, chip, need)
 
 
-@lru_cache(maxsize=4)      # a plan holds its windows' programs: 110 MiB for a 200 x 200 net
-def _plan(prog: Program, ma: MicroArch, memory: ChipMemory, halo: int | None, chip: str,
-          need: Footprint) -> TilePlan:
+def refusal(prog: Program, ma: MicroArch, memory: ChipMemory | None, halo: int | None = None,
+            chip: str = "the chip") -> str | None:
+    """Why ``plan`` would refuse ``prog`` (its one line), or None, without searching: the net's
+    checks, then the smallest windows (one cell per tile and halo, the split every other split's
+    windows contain) against the memories. Where that split fits, ``plan`` finds the best."""
+    if memory is None:
+        return None
+    need = footprint(prog, ma)
+    if memory.fits(need):
+        return None
+    try:
+        rules, ks = _checks(prog, memory, halo, chip, need)
+    except ValueError as exc:
+        return str(exc)
+    M, N = prog.grid
+    se = _search(prog, ma, memory, rules)
+    if not se.fits(se.stats(0, M, ks[0]), se.stats(1, N, ks[0]))[1]:
+        return _no_window(prog, memory, chip, need, ks)
+    return None
+
+
+def _checks(prog: Program, memory: ChipMemory, halo: int | None, chip: str,
+            need: Footprint) -> tuple[tuple[str, str], range]:
+    """(the grid's boundary rules, the halos to try) of a program that exceeds the memories, or
+    ValueError (one line) when it cannot be tiled at all."""
     why = f"{chip}: {'; '.join(memory.overflow(need))}"
     fix = "or a chip with larger memories (its YAML's memory section)"
     if prog.grid is None:
@@ -417,8 +451,20 @@ def _plan(prog: Program, ma: MicroArch, memory: ChipMemory, halo: int | None, ch
     if halo is not None and not (isinstance(halo, int) and 1 <= halo <= max(prog.grid)):
         raise ValueError(f"halo {halo!r}: expected a whole number of cells from 1 to {max(prog.grid)} "
                          "(one per step of a round; 3 x 3 taps)")
-    rules = (bnd["rows"], bnd["cols"])
     ks = range(halo, halo + 1) if halo is not None else range(1, K_MAX + 1)
+    return (bnd["rows"], bnd["cols"]), ks
+
+
+def _no_window(prog: Program, memory: ChipMemory, chip: str, need: Footprint, ks: range) -> str:
+    return (f"{chip}: {'; '.join(memory.overflow(need))}, and no window of the {prog.n_layers}-layer net fits "
+            f"these memories with a halo of {ks[0]} to {ks[-1]} cells; use a chip with larger memories "
+            "(its YAML's memory section)")
+
+
+@lru_cache(maxsize=4)      # a plan holds its windows' programs: 110 MiB for a 200 x 200 net
+def _plan(prog: Program, ma: MicroArch, memory: ChipMemory, halo: int | None, chip: str,
+          need: Footprint) -> TilePlan:
+    rules, ks = _checks(prog, memory, halo, chip, need)
     cands = sorted(_candidates(prog, ma, memory, rules, ks))
     best, built = None, 0
     for _, k, nr, nc in cands:
@@ -431,8 +477,7 @@ def _plan(prog: Program, ma: MicroArch, memory: ChipMemory, halo: int | None, ch
         if built == EXACT_CANDIDATES:
             break
     if best is None:
-        raise ValueError(f"{why}, and no window of the {prog.n_layers}-layer net fits these memories with a halo of "
-                         f"{ks[0]} to {ks[-1]} cells; use a chip with larger memories (its YAML's memory section)")
+        raise ValueError(_no_window(prog, memory, chip, need, ks))
     return best
 
 
@@ -446,19 +491,14 @@ class _Tiled:
         self.prog = plan_.prog
         self.engines = [engine_of(t.prog) for t in plan_.tiles]
         self.rounds = 0                 # rounds run
-        self.words = 0                  # host-bus words of their loads and write-backs
-        self._round_words = sum(t.words_in + t.words_out for t in plan_.tiles)
 
     def report(self) -> dict:
         """The plan's summary plus what the run moved: rounds and host-bus words (templates
         loaded once included)."""
-        out = self.plan.summary()
-        out.update(rounds=self.rounds, transfer_words_total=self.words + self.plan.setup_words)
-        return out
+        return {**self.plan.summary(), **self.plan.moved(self.rounds)}
 
     def _book_round(self) -> None:
         self.rounds += 1
-        self.words += self._round_words
 
     def _loads(self, tile: Tile, lc: np.ndarray, lw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The loads of ``lc`` (global cells) that act on the tile's window, in window indices."""

@@ -24,8 +24,8 @@ from fixedpoint.modes import (
     HALF_ZERO, SATURATE, SATURATE_SYM, TOWARD_ZERO, WRAP,
 )
 
-__all__ = ["array_kernels", "ArrayKernels", "cast_word", "dither_offset", "ef_remainder", "fit_word", "quantize_scaled", "round_shift",
-           "shift_left_fit", "wrap_word"]
+__all__ = ["array_kernels", "ArrayKernels", "cast_word", "dither_offset", "ef_remainder", "fit_word", "float_word",
+           "quantize_scaled", "round_shift", "scaled_word", "shift_left_fit", "wrap_word"]
 
 _MIN64 = np.int64(-(1 << 63))
 
@@ -139,6 +139,42 @@ def cast_word(raw, d, lo, hi, wbits, rmode, omode):
     return shift_left_fit(raw, -d, lo, hi, wbits, omode)
 
 
+_TWO52 = 4503599627370496.0                # 2**52: below it a float64 has a binary point inside its mantissa
+_TINY = 2.2250738585072014e-308             # smallest normal float64
+
+
+@njit(cache=True, inline="always")
+def scaled_word(y, lo, hi, wbits, rmode, omode):
+    """(word, event) of the real value ``y`` in raw units (already scaled by 2**frac; |y| < 2**52,
+    which the caller checks), rounded with ``rmode`` and fitted with ``omode``. Exact: the
+    fraction f = |y| - floor(|y|) is exact below 2**52 and becomes two guard bits (half and
+    sticky) under the integer part, which ``cast_word`` rounds away like any dropped bits."""
+    a = abs(y)
+    fl = np.int64(a)                             # truncation: floor for a >= 0
+    f = a - fl
+    if f == 0.0:
+        q, code = (fl if y >= 0 else -fl), 0
+    elif y > 0:
+        q, code = fl, 2 * (f >= 0.5) + (f != 0.5)
+    else:                                        # -(fl + f) = (-fl - 1) + (1 - f)
+        q, code = -fl - 1, 2 * (f <= 0.5) + (f != 0.5)
+    return cast_word(np.int64(q) * 4 + code, 2, lo, hi, wbits, rmode, omode)
+
+
+@njit(cache=True)
+def float_word(v, frac, lo, hi, wbits, rmode, omode):
+    """The raw word of finite float64 ``v`` in a format of ``frac`` fractional bits and raw range
+    [lo, hi] (``wbits`` wide), rounded with ``rmode`` and fitted with ``omode``: (word, event).
+    Exact: ``scaled_word`` of v 2**frac where that product is exact and below 2**52, else the
+    53-bit mantissa of v and its power of two."""
+    y = math.ldexp(v, frac)
+    a = abs(y)
+    if a < _TWO52 and (a >= _TINY or v == 0.0):
+        return scaled_word(y, lo, hi, wbits, rmode, omode)
+    mf, e = math.frexp(v)
+    return cast_word(np.int64(math.ldexp(mf, 53)), -(e - 53 + frac), lo, hi, wbits, rmode, omode)
+
+
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)
@@ -178,8 +214,8 @@ def quantize_scaled(vals, scale, frac, lo, hi, wbits, rmode, out):
     """out[i] = the raw word of vals[i] / scale in a format of ``frac`` fractional bits and raw
     range [lo, hi] (``wbits`` wide): rounded with ``rmode``, saturated (+-inf to the range ends).
 
-    Exact for every finite float64 (the value is split into a 53-bit mantissa and a power of two,
-    as ``fixedpoint.quantize`` does). Returns the index of the first NaN (its word unset), or -1.
+    Exact for every finite float64 (``float_word``, as ``fixedpoint.quantize``). Returns the index
+    of the first NaN (its word unset), or -1.
     """
     for i in range(vals.size):
         x = vals[i] / scale
@@ -190,9 +226,7 @@ def quantize_scaled(vals, scale, frac, lo, hi, wbits, rmode, out):
         elif x == -np.inf:
             out[i] = lo
         else:
-            mf, e = math.frexp(x)
-            mant = np.int64(math.ldexp(mf, 53))        # exact: |mf| in [0.5, 1)
-            out[i], _ = cast_word(mant, -(e - 53 + frac), lo, hi, wbits, rmode, SATURATE)
+            out[i], _ = float_word(x, frac, lo, hi, wbits, rmode, SATURATE)
     return -1
 
 
@@ -213,7 +247,10 @@ def array_kernels(rmode: int, omode: int) -> ArrayKernels:
     elements; counts are reductions). Signatures, all returning (words, n_saturated, n_wrapped):
 
     - ``cast(raw, d, lo, hi, wbits)``: drop ``d`` fractional bits of each word, then fit;
-    - ``quantize(mant, expo, frac, lo, hi, wbits)``: floats given exactly as ``mant * 2**expo``;
+    - ``quantize(x, frac, lo, hi, wbits, neg_inf, scaled)``: float64 values, exactly
+      (``float_word``); +inf gives ``hi``, -inf ``neg_inf`` (both counted saturated), NaN gives 0
+      and is counted (a fourth return value) for the caller to refuse; ``scaled``: the caller
+      checked that every |x| 2**frac is below 2**52 with frac >= 0 (``scaled_word`` directly);
     - ``mac_cast(a, b, c, d, lo, hi, wbits)``: ``cast(a*b + c)``, exact multiply-accumulate then
       one rounding; inputs in any integer storage dtype, int64 arithmetic, output in ``a``'s dtype.
     """
@@ -233,17 +270,33 @@ def array_kernels(rmode: int, omode: int) -> ArrayKernels:
         return out, n_sat, n_wrap
 
     @njit(cache=True, parallel=True)
-    def quantize(mant, expo, frac, lo, hi, wbits):
-        out = np.empty_like(mant)
+    def quantize(x, frac, lo, hi, wbits, neg_inf, scaled):
+        out = np.empty(x.size, np.int64)
         n_sat = 0
         n_wrap = 0
-        for i in prange(mant.size):
-            # value = mant * 2**expo; raw units are 2**-frac, so drop d = -(expo + frac) bits
-            v, ev = cast_word(mant[i], -(expo[i] + frac), lo, hi, wbits, rmode, omode)
-            out[i] = v
-            n_sat += np.int64(ev == EV_SATURATED)
-            n_wrap += np.int64(ev == EV_WRAPPED)
-        return out, n_sat, n_wrap
+        n_nan = 0
+        if scaled:                               # every x[i] 2**frac exact and below 2**52: one product each
+            two = math.ldexp(1.0, frac)
+            for i in prange(x.size):
+                w, ev = scaled_word(x[i] * two, lo, hi, wbits, rmode, omode)
+                out[i] = w
+                n_sat += np.int64(ev == EV_SATURATED)
+                n_wrap += np.int64(ev == EV_WRAPPED)
+            return out, n_sat, n_wrap, n_nan
+        for i in prange(x.size):
+            v = x[i]
+            if v != v:
+                n_nan += 1
+                out[i] = 0
+            elif v == np.inf or v == -np.inf:
+                out[i] = hi if v > 0 else neg_inf
+                n_sat += 1
+            else:
+                w, ev = float_word(v, frac, lo, hi, wbits, rmode, omode)
+                out[i] = w
+                n_sat += np.int64(ev == EV_SATURATED)
+                n_wrap += np.int64(ev == EV_WRAPPED)
+        return out, n_sat, n_wrap, n_nan
 
     @njit(cache=True, parallel=True)
     def mac_cast(a, b, c, d, lo, hi, wbits):

@@ -64,24 +64,18 @@ def quantize(
     fmt = _fmt(fmt)
     rc, oc = rounding_code(rounding), overflow_code(overflow)
     xa = np.asarray(x, dtype=np.float64)
-    if np.isnan(xa).any():
-        i = int(np.flatnonzero(np.isnan(xa.ravel()))[0])
-        raise ValueError(f"quantize to {fmt}: NaN at flat index {i}; NaN has no fixed-point value")
-    inf = np.isinf(xa)
-    if inf.any() and oc == overflow_code("wrap"):
-        i = int(np.flatnonzero(inf.ravel())[0])
+    flat = np.ascontiguousarray(xa).reshape(-1)
+    if oc == overflow_code("wrap") and np.isinf(flat).any():
+        i = int(np.flatnonzero(np.isinf(flat))[0])
         raise ValueError(f"quantize to {fmt}: infinity at flat index {i} cannot wrap; use overflow='saturate'")
-    flat = np.where(inf, 0.0, xa).ravel()
-    m, e = np.frexp(flat)
-    mant = np.ldexp(m, 53).astype(np.int64)  # exact: |m| in [0.5, 1) so |mant| < 2**53
-    expo = e.astype(np.int64) - 53
-    out, n_sat, n_wrap = array_kernels(rc, oc).quantize(mant, expo, fmt.frac_bits, fmt.min_raw,
-                                                         fmt.max_raw, fmt.word_bits)
-    if inf.any():
-        hi, lo = fmt.max_raw, (-fmt.max_raw if (overflow == "saturate_sym" and fmt.signed) else fmt.min_raw)
-        fi = inf.ravel()
-        out[fi] = np.where(xa.ravel()[fi] > 0, hi, lo)
-        n_sat += int(fi.sum())
+    neg_inf = -fmt.max_raw if (overflow == "saturate_sym" and fmt.signed) else fmt.min_raw
+    big = float(np.abs(flat).max()) if flat.size else 0.0          # NaN if any is NaN: then not scaled
+    scaled = fmt.frac_bits >= 0 and big * 2.0 ** fmt.frac_bits < 2.0 ** 52
+    out, n_sat, n_wrap, n_nan = array_kernels(rc, oc).quantize(flat, fmt.frac_bits, fmt.min_raw, fmt.max_raw,
+                                                               fmt.word_bits, neg_inf, scaled)
+    if n_nan:
+        i = int(np.flatnonzero(np.isnan(flat))[0])
+        raise ValueError(f"quantize to {fmt}: NaN at flat index {i}; NaN has no fixed-point value")
     if stats is not None:
         stats.saturated += int(n_sat)
         stats.wrapped += int(n_wrap)
@@ -91,7 +85,8 @@ def quantize(
 def to_float(raw: np.ndarray | int, fmt: Format | str) -> np.ndarray:
     """Real values of raw words: raw * 2**-frac_bits (float64; exact while |raw| < 2**53)."""
     fmt = _fmt(fmt)
-    return np.ldexp(np.asarray(raw, dtype=np.int64).astype(np.float64), -fmt.frac_bits)
+    # a product by a power of two is exact while the result stays normal (always, for integers)
+    return np.asarray(raw, dtype=np.int64).astype(np.float64) * (2.0 ** -fmt.frac_bits)
 
 
 def cast(

@@ -26,9 +26,11 @@ with more fractional bits than the state shrinks the deadband of slow modes (doc
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import weakref
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 from fixedpoint import Format, OverflowStats, quantize, to_float
 from fixedpoint.kernels import quantize_scaled
@@ -39,8 +41,8 @@ from templates.datapath import Boundary, Datapath, datapath
 from templates.template import GRID_SLOTS, Template
 
 __all__ = ["BOUNDARY_RULES", "ChipFormats", "NOISE_SHAPINGS", "TAP_SCALINGS",
-           "FIRST_ORDER_INTEGRATORS", "grid_boundary", "grid_table", "Program",
-           "program", "program_card", "QuantReport", "SECOND_ORDER_INTEGRATORS"]
+           "FIRST_ORDER_INTEGRATORS", "grid_boundary", "grid_table", "known_invariant", "Program",
+           "program", "program_card", "QuantReport", "SECOND_ORDER_INTEGRATORS", "space_variant", "taps_used"]
 
 SECOND_ORDER_INTEGRATORS = ("symplectic_euler", "forward_euler")
 TAP_SCALINGS = ("none", "auto")
@@ -202,6 +204,39 @@ class Program:
         return out
 
 
+_SPACE_VARIANT: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()     # Program -> bool, computed once
+
+
+def space_variant(prog: Program) -> bool:
+    """Whether any tap or self coefficient differs between cells (then a chip streams coefficients
+    from template memory; otherwise they are one register set). Computed once per program; a
+    card's program with every tap present (``program_card``) is known space-invariant when it is
+    built. The scan compares every cell with cell 0, absent taps excepted only where cell 0 has the
+    tap: a grid whose cell 0 lacks taps (an open boundary) counts as space-variant."""
+    v = _SPACE_VARIANT.get(prog)
+    if v is None:
+        c = np.where(prog.nbr[None, None] >= 0, prog.coef, prog.coef[:, :, :1])
+        v = bool((c != c[:, :, :1]).any() or (prog.self_coef != prog.self_coef[:, :1]).any())
+        _SPACE_VARIANT[prog] = v
+    return v
+
+
+def taps_used(prog: Program) -> np.ndarray:
+    """(L, L, S) whether each tap is non-zero in some cell (what a chip multiplies). A
+    space-invariant grid program reads it off one interior cell, which has every tap."""
+    if prog.grid is not None and min(prog.grid) >= 3 and _SPACE_VARIANT.get(prog) is False:
+        R, C = prog.grid
+        return prog.coef[:, :, (R // 2) * C + C // 2] != 0
+    return (prog.coef != 0).any(axis=2)
+
+
+def known_invariant(prog: Program) -> Program:
+    """Record that ``prog``'s taps are the same in every cell (absent taps zeroed), so that
+    ``space_variant`` need not scan them; returns ``prog``."""
+    _SPACE_VARIANT[prog] = False
+    return prog
+
+
 def _quant(x: np.ndarray, fmt: Format, rounding: str, stats: OverflowStats) -> np.ndarray:
     return quantize(x, fmt, rounding=rounding, overflow="saturate", stats=stats)
 
@@ -336,21 +371,42 @@ def _cached_grid_table(rows: int, cols: int, row_rule: str, col_rule: str) -> np
     return _build_grid_table(rows, cols, row_rule, col_rule)
 
 
+#: rules of the tables ``grid_table`` built, by the table's id while it lives (``grid_boundary``
+#: then need not compare a table with itself)
+_RULES_OF: dict[int, dict] = {}
+
+
 def _build_grid_table(rows: int, cols: int, row_rule: str, col_rule: str) -> np.ndarray:
-    r, c = np.divmod(np.arange(rows * cols), cols)
-    ds = np.arange(9)
-    rr, cc = r[:, None] + ds[None, :] // 3 - 1, c[:, None] + ds[None, :] % 3 - 1
-    valid = np.ones(rr.shape, dtype=bool)
-    for idx, size, rule in ((rr, rows, Boundary.of(row_rule)), (cc, cols, Boundary.of(col_rule))):
-        if rule == Boundary.WRAP:
-            idx %= size
-        elif rule == Boundary.REPLICATE:
-            np.clip(idx, 0, size - 1, out=idx)
-        else:
-            valid &= (idx >= 0) & (idx < size)
-    out = np.where(valid, rr * cols + cc, -1)
+    out = np.empty((rows * cols, 9), np.int64)
+    _fill_grid_table(rows, cols, int(Boundary.of(row_rule)), int(Boundary.of(col_rule)), out)
     out.flags.writeable = False
+    _RULES_OF[id(out)] = {"rows": row_rule, "cols": col_rule}
+    weakref.finalize(out, _RULES_OF.pop, id(out), None)
     return out
+
+
+@njit(cache=True)
+def _wire(i: int, size: int, rule: int) -> int:
+    """Index of grid coordinate ``i`` on an axis of ``size`` cells under ``rule`` (Boundary code), -1 absent."""
+    if 0 <= i < size:
+        return i
+    if rule == 1:                     # wrap
+        return i % size
+    if rule == 2:                     # replicate
+        return 0 if i < 0 else size - 1
+    return -1
+
+
+@njit(cache=True)
+def _fill_grid_table(rows, cols, row_rule, col_rule, out):
+    """Write the (rows cols, 9) tap table of ``grid_table`` into ``out`` (slot s = 3 (dr + 1) + dc + 1)."""
+    for r in range(rows):
+        for c in range(cols):
+            i = r * cols + c
+            for s in range(9):
+                rr = _wire(r + s // 3 - 1, rows, row_rule)
+                cc = _wire(c + s % 3 - 1, cols, col_rule)
+                out[i, s] = rr * cols + cc if rr >= 0 and cc >= 0 else -1
 
 
 def grid_boundary(nbr: np.ndarray, grid: tuple[int, int]) -> dict | None:
@@ -359,6 +415,9 @@ def grid_boundary(nbr: np.ndarray, grid: tuple[int, int]) -> dict | None:
     other rules are tried only when that check fails, as on grids one cell wide)."""
     if nbr.shape != (grid[0] * grid[1], 9):
         return None
+    known = _RULES_OF.get(id(nbr))
+    if known is not None and not nbr.flags.writeable:
+        return dict(known)
     M, N = grid
     guess = ({-1: "open", (M - 1) * N: "wrap", 0: "replicate"}.get(int(nbr[0, 1])),
              {-1: "open", N - 1: "wrap", 0: "replicate"}.get(int(nbr[0, 3])))
@@ -368,6 +427,68 @@ def grid_boundary(nbr: np.ndarray, grid: tuple[int, int]) -> dict | None:
         if np.array_equal(grid_table(M, N, row_rule, col_rule), nbr):
             return {"rows": row_rule, "cols": col_rule}
     return None
+
+
+def _present_counts(rows: int, cols: int, rule: Boundary) -> np.ndarray:
+    """(9,) cells of a rows x cols grid whose tap s has a neighbour under ``rule`` (all of them
+    unless the rule is open: then an edge row or column lacks the taps that point out of it)."""
+    def axis(size: int, d: int) -> int:
+        return size if rule != Boundary.OPEN else max(size - abs(d), 0)
+    return np.array([axis(rows, s // 3 - 1) * axis(cols, s % 3 - 1) for s in range(9)], np.int64)
+
+
+def _card_report(taps_f: np.ndarray, taps_q: np.ndarray, count: np.ndarray, fmt: Format, sat: int,
+                 extra_float: list[np.ndarray], extra_raw: list[tuple[np.ndarray, Format]]) -> QuantReport:
+    """``_report`` of a one-layer space-invariant program from its register set: the (9,) float
+    and quantized taps and the number of cells where each tap is present (``_present_counts``)
+    instead of per-cell words (the same figures: a tap counts once per cell that has it)."""
+    used = count > 0
+    allf = np.concatenate([taps_f[used]] + [e.ravel() for e in extra_float])
+    allq = np.concatenate([taps_q[used]] + [e.ravel() for e, _ in extra_raw])
+    deq = np.concatenate([to_float(taps_q[used], fmt)] + [to_float(e, f).ravel() for e, f in extra_raw])
+    err = np.abs(deq - allf)
+    scale = float(np.abs(allf).max()) or 1.0
+    n_extra = sum(e.size for e in extra_float)
+    dead = (allf != 0) & (allq == 0)
+    weight = np.concatenate([count[used], np.ones(n_extra, np.int64)])
+    slot_taps = int(count.sum())
+    active = int((count * (taps_q != 0)).sum())
+    zero_pairs = [] if active else [(0, 0)]
+    left = [f"{slot_taps - active} zero taps of {slot_taps} tap slots (no multiply, no memory)"]
+    if zero_pairs:
+        left.append(f"{len(zero_pairs)} uncoupled layer pairs without a path: {zero_pairs}")
+    return QuantReport(
+        coef_max_abs_error=float(err.max()) if err.size else 0.0,
+        coef_max_rel_error=float(err.max() / scale) if err.size else 0.0,
+        saturated_taps=int(sat), dead_taps=int((weight * dead).sum()), active_taps=active, slot_taps=slot_taps,
+        zero_layer_pairs=zero_pairs, shared_layers=False, left_out=left)
+
+
+@njit(cache=True)
+def _card_input(u, rows, cols, rule, taps, edge, edge_add, const, out):
+    """out[i] = sum over slots s of taps[s] x (the neighbour's u under the boundary ``rule``, or
+    ``edge`` plus ``edge_add[s]`` where the rule leaves the tap absent) + ``const``, for every cell of
+    the rows x cols image ``u`` (flat): a card's input term g = hB (*) u + hz, read off the image
+    itself (interior cells need no boundary test)."""
+    t0, t1, t2, t3, t4, t5, t6, t7, t8 = taps[0], taps[1], taps[2], taps[3], taps[4], taps[5], taps[6], taps[7], taps[8]
+    for r in range(1, rows - 1):
+        a, b, d = (r - 1) * cols, r * cols, (r + 1) * cols
+        for c in range(1, cols - 1):
+            out[b + c] = (const + t0 * u[a + c - 1] + t1 * u[a + c] + t2 * u[a + c + 1]
+                          + t3 * u[b + c - 1] + t4 * u[b + c] + t5 * u[b + c + 1]
+                          + t6 * u[d + c - 1] + t7 * u[d + c] + t8 * u[d + c + 1])
+    for r in range(rows):
+        step = 1 if r == 0 or r == rows - 1 else max(cols - 1, 1)       # edge rows whole, else the two edge cells
+        for c in range(0, cols, step):
+            acc = const
+            for s in range(9):
+                rr = _wire(r + s // 3 - 1, rows, rule)
+                cc = _wire(c + s % 3 - 1, cols, rule)
+                if rr >= 0 and cc >= 0:
+                    acc += taps[s] * u[rr * cols + cc]
+                else:
+                    acc += taps[s] * edge + edge_add[s]
+            out[r * cols + c] = acc
 
 
 def program_card(card: Card, u: np.ndarray, chip: ChipFormats, h: float | None = None,
@@ -387,10 +508,12 @@ def program_card(card: Card, u: np.ndarray, chip: ChipFormats, h: float | None =
     if not (np.isfinite(h) and h > 0):
         raise ValueError(f"step h={h!r} must be a positive number of tau")
     u = np.asarray(u, dtype=np.float64)
+    if u.ndim != 2:
+        raise ValueError(f"card {card.name}: the input image must be 2-D (rows x columns), got shape {u.shape}")
     rows, cols = u.shape
     n = rows * cols
-    rule = Boundary.of(card.boundary_kind).rule
-    nbr = grid_table(rows, cols, rule, rule)
+    code = Boundary.of(card.boundary_kind)
+    nbr = grid_table(rows, cols, code.rule, code.rule)
     stats = OverflowStats()
     A = card.A.ravel() * h
     self_f = 1.0 - h
@@ -405,25 +528,37 @@ def program_card(card: Card, u: np.ndarray, chip: ChipFormats, h: float | None =
     uq = quantize(u.ravel(), chip.state, rounding="half_even", overflow="saturate")
     bnd = int(quantize(np.array([card.boundary_value]), chip.state)[0])
     one = 1 << chip.state.frac_bits
-    src_u = np.where(nbr >= 0, uq[np.maximum(nbr, 0)], bnd)
-    g = (src_u * Bq[None, :]).sum(axis=1) + int(zq[0]) * one
-    if card.boundary_kind == "fixed":   # virtual cells' constant output y_b = clip(u_b)
-        yb = min(max(bnd, -one), one)
-        g = g + ((nbr < 0) * Aq[None, :]).sum(axis=1) * yb
-    coef = np.where(nbr >= 0, Aq[None, :], 0)[None, None]
-    coef_f = np.where(nbr >= 0, A[None, :], 0.0)[None, None]
-    src_uf = np.where(nbr >= 0, u.ravel()[np.maximum(nbr, 0)], card.boundary_value)
-    gf = (src_uf * card.B.ravel()[None, :] * h).sum(axis=1) + card.z * h
-    if card.boundary_kind == "fixed":
-        gf = gf + ((nbr < 0) * A[None, :]).sum(axis=1) * np.clip(card.boundary_value, -1, 1)
-    rep = _report(coef_f, coef, chip.coef, nbr >= 0, stats.saturated,
-                  [card.B.ravel() * h, np.array([card.z * h, self_f])],
-                  [(Bq, chip.coef), (np.concatenate([zq, sq]), chip.coef)])
+    # the input term g, once per run: B (*) u over each cell's taps (a virtual cell beyond a fixed
+    # boundary holds u_b and outputs y_b = clip(u_b), which A multiplies too), plus hz
+    fixed_edge = card.boundary_kind == "fixed"
+    yb = min(max(bnd, -one), one)
+    g = np.empty(n, np.int64)
+    _card_input(uq, rows, cols, int(code), Bq, bnd, Aq * yb if fixed_edge else np.zeros(9, np.int64),
+                int(zq[0]) * one, g)
+    gf = np.empty(n, np.float64)
+    _card_input(np.ascontiguousarray(u).reshape(-1), rows, cols, int(code), card.B.ravel() * h, card.boundary_value,
+                A * float(np.clip(card.boundary_value, -1, 1)) if fixed_edge else np.zeros(9), card.z * h, gf)
+    # one register set: every cell's taps are the card's (zero where a fixed boundary leaves a tap
+    # absent); read-only views, no per-cell coefficient words unless a tap is absent somewhere
+    count = _present_counts(rows, cols, code)
+    full = bool((count == n).all())
+    if full:
+        coef = np.broadcast_to(Aq.reshape(1, 1, 1, 9), (1, 1, n, 9))
+        coef_f = np.broadcast_to(A.reshape(1, 1, 1, 9), (1, 1, n, 9))
+    else:
+        coef = np.where(nbr >= 0, Aq[None, :], 0)[None, None]
+        coef_f = np.where(nbr >= 0, A[None, :], 0.0)[None, None]
+        coef.flags.writeable = coef_f.flags.writeable = False
+    rep = _card_report(A, Aq, count, chip.coef, stats.saturated, [card.B.ravel() * h, np.array([card.z * h, self_f])],
+                       [(Bq, chip.coef), (np.concatenate([zq, sq]), chip.coef)])
     prov = {"card": card.name, "chip": chip.name, "h": h, "integrator": integrator,
             "program_version": __version__}
-    return Program(kind="first_order", integrator=integrator, h=h, formats=chip, n_layers=1,
+    prog = Program(kind="first_order", integrator=integrator, h=h, formats=chip, n_layers=1,
                    grid=(rows, cols), nbr=nbr, coef=coef, self_coef=np.full((1, n), int(sq[0])),
-                   input_coef=np.zeros(n, np.int64), bias=g[None, :].astype(np.int64),
+                   input_coef=np.zeros(n, np.int64), bias=g[None, :],
                    fixed=np.zeros(n, bool), u_scale=1.0, f_scale=1.0, coef_float=coef_f,
                    self_float=np.full((1, n), self_f), input_float=np.zeros(n), bias_float=gf[None, :],
                    report=rep, provenance=prov)
+    # every tap present in every cell: the register set is the program (``space_variant`` need not
+    # scan); a fixed boundary's absent edge taps are left to the scan, as for any program
+    return known_invariant(prog) if full else prog

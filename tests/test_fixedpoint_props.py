@@ -152,3 +152,32 @@ def test_reference_self_check():
     assert ref_cast(-3, 1, 8, 0, True, "half_zero", "saturate") == (-1, "")  # -1.5 -> -1
     assert ref_cast(-3, 1, 8, 0, True, "half_down", "saturate") == (-2, "")
     assert ref_cast(-3, 1, 8, 0, True, "toward_zero", "saturate") == (-1, "")
+
+
+def _hard_values(f: int) -> np.ndarray:
+    """Values whose quantization at f fractional bits is easy to get wrong: ties, one ulp either
+    side of a tie, values in (-1, 0) LSB whose integer part is -1 (where y - floor(y) rounds),
+    signed zeros, subnormals, and values at the 2**52 LSB limit of the one-product path."""
+    k = np.random.default_rng(52 + f).integers(-(1 << 20), 1 << 20, 400).astype(np.float64)
+    ties = (k + 0.5) * 2.0 ** -f
+    near = np.concatenate([np.nextafter(ties, np.inf), np.nextafter(ties, -np.inf)])
+    frac = np.array([-0.5 + 2.0 ** -54, -0.5 - 2.0 ** -53, -2.0 ** -60, -1.0 + 2.0 ** -53, 0.25, -0.25, 0.75, -0.75])
+    edge = np.array([0.0, -0.0, 5e-324, -5e-324, 2.0 ** 52 - 1.5, -(2.0 ** 52) + 0.5, 2.0 ** 51 + 0.5])
+    return np.concatenate([ties, near, frac * 2.0 ** -f, edge * 2.0 ** -f])
+
+
+@pytest.mark.parametrize("rounding", MODES_R)
+@pytest.mark.parametrize("overflow", MODES_O)
+@pytest.mark.parametrize("fmt", [(16, 12), (32, 20), (62, 40), (64, 10)])
+def test_quantize_one_product_path_is_exact_on_hard_values(fmt, rounding, overflow):
+    """``quantize`` takes one product per value when every |x| 2**frac is below 2**52 and a
+    mantissa split otherwise: both agree with exact rational rounding (``ref_quantize``) on values
+    chosen to break a float shortcut."""
+    w, f = fmt
+    x = _hard_values(f)
+    ref = [ref_quantize(float(v), w, f, True, rounding, overflow)[0] for v in x]
+    fast = fp.quantize(x, fp.Format(w, f), rounding, overflow)                      # every |x| 2**f < 2**52
+    slow = fp.quantize(np.append(x, 2.0 ** (60 - f)), fp.Format(w, f), rounding, overflow)[:-1]   # mantissa split
+    assert np.abs(x).max() * 2.0 ** f < 2.0 ** 52
+    assert fast.tolist() == ref
+    assert slow.tolist() == ref

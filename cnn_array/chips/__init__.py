@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 from fixedpoint import Format, OVERFLOW, ROUNDING
@@ -46,13 +47,29 @@ def _format(doc: Doc, key: str) -> Format:
 
 
 def load_chip(name_or_path: str | Path) -> Chip:
-    """Load a shipped chip by name or a chip YAML by path, validated with one-line errors."""
+    """Load a shipped chip by name or a chip YAML by path, validated with one-line errors. A file
+    is parsed once while it is unchanged (same size and modification time); the chip is shared,
+    so its ``extra`` sections are not to be modified."""
     p = Path(name_or_path)
     if not p.suffix and not p.exists():
         p = HERE / f"{name_or_path}.yaml"
         if not p.is_file():
             raise ValueError(f"unknown chip {str(name_or_path)!r}; shipped chips: {', '.join(names())} "
                              "(or give a path to a chip YAML)")
+    try:
+        st = p.stat()
+    except OSError:
+        return _parse(p)          # Doc.load names what is wrong with the path
+    return _parse_unchanged(p, st.st_mtime_ns, st.st_size)
+
+
+@lru_cache(maxsize=32)
+def _parse_unchanged(p: Path, _mtime_ns: int, _size: int) -> Chip:
+    return _parse(p)
+
+
+def _parse(p: Path) -> Chip:
+    """The chip of YAML file ``p``, validated."""
     doc = Doc.load(p)
     doc.check_keys({"name", "kind", "description", "arithmetic", "microarch", "analog", "integrator", "memory",
                     "energy"})

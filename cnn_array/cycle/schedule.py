@@ -23,7 +23,7 @@ import numpy as np
 
 from cnn_array.microarch import MicroArch, bus_cycles, space_variant
 from templates.datapath import Datapath
-from templates.program import Program
+from templates.program import Program, taps_used
 
 __all__ = ["build_schedule", "GRID_SLOTS", "macs_per_step", "Schedule", "TAP_INPUT", "TAP_NBR", "TAP_SELF",
            "template_words"]
@@ -82,7 +82,7 @@ def _tap_program(prog: Program, pruned: bool) -> list[list[tuple[int, int, int]]
     L = prog.n_layers
     second = prog.kind == "second_order"
     has_input = second and (not pruned or bool((prog.input_coef != 0).any()))
-    used = np.ones((L, L, GRID_SLOTS), bool) if not pruned else (prog.coef != 0).any(axis=2)
+    used = np.ones((L, L, GRID_SLOTS), bool) if not pruned else taps_used(prog)
     out = []
     for p in range(L):
         taps = []

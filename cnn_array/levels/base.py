@@ -29,7 +29,7 @@ from cnn_array.loads import Loads
 from cnn_array.problem import Problem
 
 __all__ = ["EVERY_STEP", "Level", "no_program", "NOTHING", "Record", "record_rows", "State", "tile_plan",
-           "TILINGS", "tiling_options", "Trace", "Unsupported"]
+           "tile_refusal", "TILINGS", "tiling_options", "Trace", "Unsupported"]
 
 #: ``tiling`` option of the levels that tile: ``auto`` tiles what exceeds the chip (its array or
 #: memories); ``off`` runs it untiled, as on a hypothetical chip large enough (docs/tiling.md)
@@ -198,20 +198,42 @@ def tiling_options(level: str, tiling: str, halo: int | None) -> dict:
     return {"tiling": tiling, "halo": halo}
 
 
-def tile_plan(problem: Problem, options: dict):
-    """The ``cnn_array.tiling.TilePlan`` of a digital problem too large for its chip's memories (None
-    when it fits, the chip has no memory section or ``tiling`` is off); ValueError (one line) when
-    it cannot be tiled."""
+def _tiling_args(problem: Problem, options: dict) -> tuple | None:
+    """(program, micro-architecture, memories, halo, chip name) the planner needs, None when
+    nothing is tiled (the chip has no memory section or ``tiling`` is off); ValueError on halo 0."""
     chip, prog = problem.chip, problem.program
     if options.get("tiling", "auto") == "off" or prog is None or chip is None or chip.memory is None \
             or chip.microarch is None:
         return None
-    from cnn_array.tiling import plan
     halo = options.get("halo")
     if halo == 0:
         raise ValueError("halo 0: a digital tile needs a halo of at least one cell per step of a round; give --halo 1 "
                          "or more")
-    return plan(prog, chip.microarch, chip.memory, halo, chip_label(chip))
+    return prog, chip.microarch, chip.memory, halo, chip_label(chip)
+
+
+def tile_plan(problem: Problem, options: dict):
+    """The ``cnn_array.tiling.TilePlan`` of a digital problem too large for its chip's memories (None
+    when it fits, the chip has no memory section or ``tiling`` is off); ValueError (one line) when
+    it cannot be tiled."""
+    args = _tiling_args(problem, options)
+    if args is None:
+        return None
+    from cnn_array.tiling import plan
+    return plan(*args)
+
+
+def tile_refusal(problem: Problem, options: dict) -> str | None:
+    """Why ``tile_plan`` would refuse ``problem`` (one line), or None, without the planner's search
+    (``cnn_array.tiling.refusal``)."""
+    try:
+        args = _tiling_args(problem, options)
+    except ValueError as exc:
+        return str(exc)
+    if args is None:
+        return None
+    from cnn_array.tiling import refusal
+    return refusal(*args)
 
 
 def chip_label(chip) -> str:

@@ -15,14 +15,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from cnn_array.levels.base import NOTHING, Level, Record, State, Trace, no_program, record_rows, tile_plan, tiling_options
+from cnn_array.levels.base import (NOTHING, Level, Record, State, Trace, no_program, record_rows, tile_plan,
+                                   tile_refusal, tiling_options)
 from cnn_array.loads import Loads
 from cnn_array.models.fixed import FixedModel, FixedState
 from cnn_array.models.stencil import StencilModel
 from cnn_array.problem import Problem
-from cnn_array.tiling import TiledModel
+from cnn_array.memory import footprint
+from cnn_array.tiling import K_MAX, TiledModel
 from fixedpoint import to_float
-from templates.program import Program
+from templates.program import Program, space_variant
 
 __all__ = ["BACKENDS", "FixedLevel", "load_words", "si_of_words"]
 
@@ -57,11 +59,19 @@ class FixedLevel(Level):
         if self.options["backend"] == "stencil" and not StencilModel.applicable(problem.program):
             return ("the stencil back end needs a grid program with per-axis boundary rules; "
                     "use backend csr (any net)")
+        if self._untiled(problem):
+            return tile_refusal(problem, self.options)
         try:
             tile_plan(problem, self.options)
         except ValueError as exc:
             return str(exc)
         return None
+
+    def _untiled(self, problem: Problem) -> bool:
+        """Whether this level runs ``problem`` whole on the host even when the chip runs it in
+        tiles: a space-invariant program (one register set, ``space_variant``), whose tiles give
+        the untiled run's words; its plan is then made only for the report (cycles, transfers)."""
+        return problem.program is not None and problem.program.grid is not None and not space_variant(problem.program)
 
     def engine(self, prog: Program) -> FixedModel | StencilModel:
         """The back end that runs ``prog``."""
@@ -73,12 +83,20 @@ class FixedLevel(Level):
     def initial(self, problem: Problem, x: np.ndarray | None = None, w: np.ndarray | None = None) -> State:
         self.require(problem)
         prog = problem.program
-        plan = tile_plan(problem, self.options)
+        plan = None if self._untiled(problem) else tile_plan(problem, self.options)
         eng = self.engine(prog) if plan is None else TiledModel(plan, self.engine)
         x = problem.initial_words() if x is None else x
         inner = eng.initial(x, w)
         inner.events_per_step = None            # the trace carries per-step events
-        return State(problem, self.name, inner.x, inner.w, 0, inner.events_per_cell, eng, inner, e=inner.e)
+        extra = {}
+        if plan is None and self._untiled(problem) and _needs_tiles(problem, self.options):
+            # rounds of every halo the planner may pick, counted as the advances come (the plan
+            # itself is made only if the report asks for it)
+            halo = self.options.get("halo")
+            ks = np.array([halo] if halo else range(1, K_MAX + 1), np.int64)
+            extra["rounds"] = (ks, np.zeros(ks.size, np.int64))
+        return State(problem, self.name, inner.x, inner.w, 0, inner.events_per_cell, eng, inner, e=inner.e,
+                     extra=extra)
 
     def advance(self, state: State, steps: int, loads: Loads | None = None, record: Record = NOTHING) -> Trace:
         prog: Program = state.problem.program
@@ -86,6 +104,9 @@ class FixedLevel(Level):
         cells, words = load_words(prog, state.steps, steps, loads)
         rc = record.cells_of(prog.n_cells)
         tu, tw = state.engine.advance(inner, steps, cells, words, record.every, rc)
+        if "rounds" in state.extra and steps > 0:   # TilePlan.rounds: one per multiple of k crossed, + 1
+            ks, counts = state.extra["rounds"]
+            counts += (state.steps + steps - 1) // ks - state.steps // ks + 1
         at = record_rows(record, state.steps, steps)
         state.steps += steps
         return Trace(steps, at, tu, tw if prog.kind == "second_order" else None, rc, inner.last_events)
@@ -97,8 +118,28 @@ class FixedLevel(Level):
         return state.engine.left_out()
 
     def report(self, state: State) -> dict:
+        """The tile plan and what it moved (``tiling``) when the chip runs the program in tiles; a
+        program run whole on the host (``_untiled``) gets the plan its chip would run, and the rounds
+        of the advances made (``run``: how the words were computed)."""
         eng = state.engine
-        return {"tiling": eng.report()} if isinstance(eng, TiledModel) else {}
+        if isinstance(eng, TiledModel):
+            return {"tiling": eng.report()}
+        if "rounds" not in state.extra:
+            return {}
+        plan = tile_plan(state.problem, self.options)
+        ks, counts = state.extra["rounds"]
+        rounds = int(counts[np.flatnonzero(ks == plan.steps_per_round)[0]])
+        return {"tiling": {**plan.summary(), **plan.moved(rounds),
+                           "run": "whole on the host: the tiles' words are the untiled run's (space-invariant taps)"}}
+
+
+def _needs_tiles(problem: Problem, options: dict) -> bool:
+    """Whether the problem's chip has memories its program exceeds, so that the chip runs it in
+    tiles (not with ``tiling`` off)."""
+    chip = problem.chip
+    if options.get("tiling", "auto") == "off" or chip is None or chip.memory is None or chip.microarch is None:
+        return False
+    return not chip.memory.fits(footprint(problem.program, chip.microarch))
 
 
 def load_words(prog: Program, k0: int, steps: int, loads: Loads | None) -> tuple[np.ndarray | None, np.ndarray | None]:

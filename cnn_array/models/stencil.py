@@ -33,7 +33,7 @@ from fixedpoint.kernels import dither_offset, ef_remainder
 from fixedpoint.kernels_f64 import EXACT_F64, cast_any, fit_any, rescale_any
 from fixedpoint.modes import EV_NONE
 from templates.datapath import KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, Boundary, Datapath
-from templates.program import Program, grid_boundary
+from templates.program import Program, grid_boundary, space_variant
 
 __all__ = ["BLOCK", "PARALLEL_CELLS", "StencilModel"]
 
@@ -316,11 +316,24 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
                             for t in range(n):
                                 ap[t] += word(c0[t]) * _out(word(x0[t]), one, kind)
                             j += 1
-                    for j in range(j_end, pl_start[p + 1]):
+                    # registers three at a time too: one accumulator load and store per three taps
+                    j_end = pl_start[p + 1]
+                    while j < j_end:
                         xq = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
                         cv = pl_value[j]
-                        for t in range(n):
-                            ap[t] += cv * _out(word(xq[t]), one, kind)
+                        if j + 3 <= j_end:
+                            xq1 = x[pl_q[j + 1], o + pl_off[j + 1]:o + pl_off[j + 1] + n]
+                            xq2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
+                            cv1 = pl_value[j + 1]
+                            cv2 = pl_value[j + 2]
+                            for t in range(n):
+                                ap[t] = (ap[t] + cv * _out(word(xq[t]), one, kind) + cv1 * _out(word(xq1[t]), one, kind)
+                                         + cv2 * _out(word(xq2[t]), one, kind))
+                            j += 3
+                        else:
+                            for t in range(n):
+                                ap[t] += cv * _out(word(xq[t]), one, kind)
+                            j += 1
                     for t in range(load_k.size):           # input words of the loaded cells
                         kk = load_k[t] - k0
                         if kk >= 0 and kk < n:
@@ -455,17 +468,7 @@ class StencilModel:
         P = self.pitch = C + 2
         self.shape = (L, R + 2, P)
         M = R * P - 2
-        present = prog.nbr >= 0
-        pl = []
-        for p in range(L):
-            for q in range(L):
-                for s in range(9):
-                    col = prog.coef[p, q, :, s]
-                    if not col.any():
-                        continue          # zero for every cell: no plane, no multiply
-                    vals = col[present[:, s]]
-                    scalar = bool(vals.size) and bool((vals == vals[0]).all())
-                    pl.append((p, scalar, q, (s // 3 - 1) * P + s % 3 - 1, int(vals[0]) if scalar else 0, col))
+        pl = self._taps(prog, P)
         self.f64, acc_max = self._bounds(pl)
         word = np.float64 if self.f64 else np.int64
         # bundles: three (source layer, offset) groups that each feed the same three destination
@@ -561,6 +564,35 @@ class StencilModel:
                        self.still_start)
         self._bufs = (self._xs, self._ws, self._ev_flat, self._es)
 
+    @staticmethod
+    def _taps(prog: Program, P: int) -> list[tuple]:
+        """The taps a step multiplies, as (layer p, register, source layer q, flat offset, register
+        word, per-cell words or None for a register): a tap zero for every cell is left out, one
+        with the same word in every cell that has it is a register. A space-invariant program
+        (``space_variant``) reads its register set off one cell that has every tap."""
+        L, (R, C) = prog.n_layers, prog.grid
+        out = []
+        if not space_variant(prog) and R >= 3 and C >= 3:
+            ref = (R // 2) * C + C // 2                     # an interior cell: every tap present
+            for p in range(L):
+                for q in range(L):
+                    for s in range(9):
+                        if prog.coef[p, q, ref, s]:
+                            out.append((p, True, q, (s // 3 - 1) * P + s % 3 - 1, int(prog.coef[p, q, ref, s]), None))
+            return out
+        present = prog.nbr >= 0
+        for p in range(L):
+            for q in range(L):
+                for s in range(9):
+                    col = prog.coef[p, q, :, s]
+                    if not col.any():
+                        continue          # zero for every cell: no plane, no multiply
+                    vals = col[present[:, s]]
+                    scalar = bool(vals.size) and bool((vals == vals[0]).all())
+                    out.append((p, scalar, q, (s // 3 - 1) * P + s % 3 - 1, int(vals[0]) if scalar else 0,
+                                None if scalar else col))
+        return out
+
     def bytes_per_step(self) -> int:
         """Bytes a step streams over its compute range: the coefficient planes, per-cell self and
         bias words, the state read and written (x, and w for second-order cells), padded layout."""
@@ -595,7 +627,7 @@ class StencilModel:
         w_max = float(2 ** (f.vel.word_bits - 1))
         taps = np.zeros(p.n_layers)
         for t in pl:
-            taps[t[0]] += float(np.abs(t[5]).max()) * s_max
+            taps[t[0]] += (abs(float(t[4])) if t[1] else float(np.abs(t[5]).max())) * s_max
         taps += float(np.abs(p.bias).max(initial=0)) + float(np.abs(p.input_coef).max(initial=0)) * s_max
         sc = float(np.abs(p.self_coef).max(initial=0))
         if p.kind == "first_order":
