@@ -12,8 +12,10 @@ correlations; EDGE is symmetric, so this changes nothing for it) and ``boundary=
 edge pixel, which is the card's zero-flux boundary (PyCNN pads with zeros). ``mxstep`` is raised to
 10000 so that the integration reaches t_end (PyCNN's 1000 can stop short, with the warning
 filtered out). Beside it, ``solve_ivp`` RK45 at its looser defaults (rtol 1e-3) for scale.
-Ours is ``cnn_array.run_template`` (the whole run a user calls: scene, program, tile plan, run,
-checks) in fixed point on falcon-fpga and in float.
+Ours is ``cnn_array.run_template`` (the whole call a user makes: scene, chip program, the level's
+checks, the run, the output image) in fixed point on falcon-fpga and in float. It returns the image
+only, so the chip's tile plan (cycles and transfers, which a report holds) is not made: the words of
+a space-invariant program do not depend on it (docs/tiling.md).
 
 Both must settle to the same binary output: pixels are compared as signs; the interior (one pixel
 in from the border) must agree exactly and the border count of differences is reported. Times are

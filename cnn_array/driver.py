@@ -111,6 +111,10 @@ class Driver:
         self.problem = self.state.problem
         self.stopped = ""
         self.clipped_inputs = 0      # force words saturated at the input (see _book_clipped)
+        p = self.problem.program
+        # the largest force a host write represents, N (None: no force input)
+        self._force_limit = p.f_scale * p.formats.state.max_value if p is not None and p.kind == "second_order" \
+            else None
         self.steady: str | None = None
         self.wall_s = 0.0
         self._residual: dict | None = None
@@ -143,12 +147,10 @@ class Driver:
         """Force words the host write saturates (a force beyond the program's input range, f_scale x
         the state format's largest value) count as saturation events of their cells, and in
         ``clipped_inputs``: the chip saw a smaller force than was asked for."""
+        lim = self._force_limit
+        if lim is None or not np.abs(loads.force).max(initial=0.0) > lim:     # the common case: one max per chunk
+            return
         p = self.problem.program
-        if p is None or p.kind != "second_order":
-            return
-        lim = p.f_scale * p.formats.state.max_value
-        if not np.abs(loads.force).max(initial=0.0) > lim:        # the common case: one max per chunk
-            return
         over = (np.abs(loads.sample(k0, steps, p.h)) > lim).sum(axis=(0, 2))      # per load
         if self.state.events_per_cell is not None:
             np.add.at(self.state.events_per_cell, loads.cells, over)

@@ -148,6 +148,8 @@ class ChipDeformationModel:
         self._cells = np.zeros(n, np.int64)
         self._vals = np.zeros((n, L))
         self._steps_of: dict[float, int] = {}
+        self._held_n = -1                    # loaded cells of the schedule ``_held`` (step)
+        self._held: Loads | None = None
         self.level = levels.get(arithmetic, backend=backend) if arithmetic == "fixed" else levels.get(arithmetic)
         self._problem = program_problem(prog, name="haptic model")
         if arithmetic == "fixed":
@@ -224,7 +226,12 @@ class ChipDeformationModel:
         if nl < 0:
             raise ValueError(f"ChipDeformationModel.step: force on vertex {-1 - nl} is NaN; "
                              "the coupling produced no finite force")
-        self._driver.advance(steps, Loads.held(self._cells[:nl], self._vals[:nl]))
+        if nl != self._held_n:
+            # the loads are views of the gather buffers, which _gather refills in place: one
+            # schedule serves every tick with the same number of loaded cells
+            self._held = Loads.held(self._cells[:nl], self._vals[:nl])
+            self._held_n = nl
+        self._driver.advance(steps, self._held)
         st = self._driver.state
         u = np.zeros((n, 3))
         v = np.zeros((n, 3))

@@ -163,15 +163,16 @@ def _kernel(modes: tuple[int, int, int, int], ef: bool = False, dither: bool = F
 
 
 def load_arrays(load_cells, load_values, steps: int, layers: int, n_cells: int,
-                dtype: type = np.int64) -> tuple[np.ndarray, np.ndarray]:
+                dtype: type = np.int64, known: bytes | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(cells, values) of an ``advance`` call as int64 cells and ``dtype`` values (input words, or
     forces in N for the float model); ValueError on a wrong values shape (steps, n_loads, layers)
-    or a cell outside [0, n_cells)."""
+    or a cell outside [0, n_cells). ``known``: the bytes of cells checked before (a haptic loop
+    loads the same cells tick after tick), not checked again."""
     lc = np.zeros(0, np.int64) if load_cells is None else np.asarray(load_cells, np.int64).reshape(-1)
     lw = np.zeros((steps, lc.size, layers), dtype) if load_values is None else np.asarray(load_values, dtype)
     if lw.shape != (steps, lc.size, layers):
         raise ValueError(f"load words have shape {lw.shape}, expected (steps, n_loads, L) = {(steps, lc.size, layers)}")
-    if lc.size and (lc.min() < 0 or lc.max() >= n_cells):
+    if lc.size and (known is None or lc.tobytes() != known) and (lc.min() < 0 or lc.max() >= n_cells):
         bad = lc[(lc < 0) | (lc >= n_cells)]
         raise ValueError(f"load cell {int(bad[0])} is not a cell of this program (0 .. {n_cells - 1})")
     return lc, lw

@@ -694,7 +694,7 @@ class StencilModel:
         """
         p, f, L = self.prog, self.prog.formats, self.prog.n_layers
         C, P = self.cols, self.pitch
-        lc, lw = load_arrays(load_cells, load_words, steps, L, p.n_cells)
+        lc, lw = load_arrays(load_cells, load_words, steps, L, p.n_cells, known=self._load_key)
         tc, tu, tw = trace_buffers(trace_cells, trace_every, steps, L)
         if lc.size > 1:
             last = lc.size - 1 - np.unique(lc[::-1], return_index=True)[1]     # last occurrence of each cell
