@@ -15,7 +15,7 @@ arrive as one run-time tuple (``Datapath.consts``), so one specialisation serves
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, lru_cache
 
 import numpy as np
 from numba import njit
@@ -180,10 +180,19 @@ def load_arrays(load_cells, load_values, steps: int, layers: int, n_cells: int,
 
 def trace_buffers(trace_cells, trace_every: int, steps: int, layers: int,
                   dtype: type = np.int64) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(cells, x trace, w trace) of an ``advance`` call: one row every ``trace_every`` steps."""
+    """(cells, x trace, w trace) of an ``advance`` call: one row every ``trace_every`` steps. A call
+    that traces nothing gets shared empty arrays (no element to write; kept writeable so that the
+    kernels see one array type)."""
+    if trace_every <= 0 and (trace_cells is None or len(trace_cells) == 0):
+        return _no_trace(layers, np.dtype(dtype))
     tc = np.zeros(0, np.int64) if trace_cells is None else np.asarray(trace_cells, np.int64)
     rows = steps // trace_every if trace_every > 0 else 0
     return tc, np.zeros((rows, layers, tc.size), dtype), np.zeros((rows, layers, tc.size), dtype)
+
+
+@lru_cache(maxsize=64)
+def _no_trace(layers: int, dtype: np.dtype) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return np.zeros(0, np.int64), np.zeros((0, layers, 0), dtype), np.zeros((0, layers, 0), dtype)
 
 
 @dataclass
