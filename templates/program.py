@@ -25,8 +25,8 @@ with more fractional bits than the state shrinks the deadband of slow modes (doc
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 import weakref
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
@@ -42,7 +42,8 @@ from templates.template import GRID_SLOTS, Template
 
 __all__ = ["BOUNDARY_RULES", "ChipFormats", "NOISE_SHAPINGS", "TAP_SCALINGS",
            "FIRST_ORDER_INTEGRATORS", "grid_boundary", "grid_table", "known_invariant", "Program",
-           "program", "program_card", "QuantReport", "SECOND_ORDER_INTEGRATORS", "space_variant", "taps_used"]
+           "program", "program_card", "QuantReport", "register_cell", "SECOND_ORDER_INTEGRATORS", "space_variant",
+           "taps_used"]
 
 SECOND_ORDER_INTEGRATORS = ("symplectic_euler", "forward_euler")
 TAP_SCALINGS = ("none", "auto")
@@ -221,13 +222,20 @@ def space_variant(prog: Program) -> bool:
     return v
 
 
+def register_cell(prog: Program) -> int | None:
+    """A cell that has every tap of a space-invariant grid program (an interior one), whose words
+    are the program's register set; None for space-variant programs and grids under 3 x 3."""
+    if prog.grid is None or min(prog.grid) < 3 or space_variant(prog):
+        return None
+    R, C = prog.grid
+    return (R // 2) * C + C // 2
+
+
 def taps_used(prog: Program) -> np.ndarray:
     """(L, L, S) whether each tap is non-zero in some cell (what a chip multiplies). A
-    space-invariant grid program reads it off one interior cell, which has every tap."""
-    if prog.grid is not None and min(prog.grid) >= 3 and _SPACE_VARIANT.get(prog) is False:
-        R, C = prog.grid
-        return prog.coef[:, :, (R // 2) * C + C // 2] != 0
-    return (prog.coef != 0).any(axis=2)
+    space-invariant grid program reads it off its register cell."""
+    ref = register_cell(prog)
+    return prog.coef[:, :, ref] != 0 if ref is not None else (prog.coef != 0).any(axis=2)
 
 
 def known_invariant(prog: Program) -> Program:
@@ -245,18 +253,28 @@ def _report(cf: np.ndarray, cq: np.ndarray, fmt: Format, present: np.ndarray, sa
             extra_float: list[np.ndarray], extra_raw: list[tuple[np.ndarray, Format]]) -> QuantReport:
     """What quantization did: ``cq`` the tap words of ``cf`` in ``fmt``; the extras are (float,
     (words, their format)) pairs (self and input coefficients)."""
-    allf = np.concatenate([cf.ravel()] + [e.ravel() for e in extra_float])
-    allq = np.concatenate([cq.ravel()] + [e.ravel() for e, _ in extra_raw])
-    deq = np.concatenate([to_float(cq, fmt).ravel()] + [to_float(e, f).ravel() for e, f in extra_raw])
-    err = np.abs(deq - allf)
-    scale = float(np.abs(allf).max()) or 1.0
     L = cq.shape[0]
     pair_nz = np.abs(cq).reshape(L, L, -1).sum(axis=2) != 0
     zero_pairs = [(p, q) for p in range(L) for q in range(L) if not pair_nz[p, q]]
     shared = L > 1 and all((p, q) in zero_pairs for p in range(L) for q in range(L) if p != q) and \
         all(np.array_equal(cq[0, 0], cq[p, p]) for p in range(L))
-    slot_taps = int(present.sum()) * L * L
-    active = int(np.count_nonzero(cq))
+    return _summary(cf.ravel(), cq.ravel(), fmt, None, extra_float, extra_raw, sat, int(present.sum()) * L * L,
+                    int(np.count_nonzero(cq)), zero_pairs, shared, L)
+
+
+def _summary(taps_f: np.ndarray, taps_q: np.ndarray, fmt: Format, weight: np.ndarray | None,
+             extra_float: list[np.ndarray], extra_raw: list[tuple[np.ndarray, Format]], sat: int, slot_taps: int,
+             active: int, zero_pairs: list, shared: bool, L: int) -> QuantReport:
+    """The ``QuantReport`` of flat tap words ``taps_q`` (of ``taps_f`` in ``fmt``) and the extras;
+    ``weight``: how many cells each tap stands for (None: one each), for the dead-tap count."""
+    allf = np.concatenate([taps_f] + [e.ravel() for e in extra_float])
+    allq = np.concatenate([taps_q] + [e.ravel() for e, _ in extra_raw])
+    deq = np.concatenate([to_float(taps_q, fmt)] + [to_float(e, f).ravel() for e, f in extra_raw])
+    err = np.abs(deq - allf)
+    scale = float(np.abs(allf).max()) or 1.0
+    dead = (allf != 0) & (allq == 0)
+    if weight is not None:
+        dead = dead * np.concatenate([weight, np.ones(allf.size - weight.size, np.int64)])
     left = [f"{slot_taps - active} zero taps of {slot_taps} tap slots (no multiply, no memory)"]
     if zero_pairs:
         left.append(f"{len(zero_pairs)} uncoupled layer pairs without a path: {zero_pairs}")
@@ -265,10 +283,8 @@ def _report(cf: np.ndarray, cq: np.ndarray, fmt: Format, present: np.ndarray, sa
     return QuantReport(
         coef_max_abs_error=float(err.max()) if err.size else 0.0,
         coef_max_rel_error=float(err.max() / scale) if err.size else 0.0,
-        saturated_taps=int(sat),
-        dead_taps=int(np.count_nonzero((allf != 0) & (allq == 0))),
-        active_taps=active, slot_taps=slot_taps, zero_layer_pairs=zero_pairs, shared_layers=shared,
-        left_out=left)
+        saturated_taps=int(sat), dead_taps=int(np.sum(dead)), active_taps=active, slot_taps=slot_taps,
+        zero_layer_pairs=zero_pairs, shared_layers=shared, left_out=left)
 
 
 def _balance_rows(cf: np.ndarray, cq: np.ndarray, nbr: np.ndarray, fmt: Format) -> np.ndarray:
@@ -443,25 +459,9 @@ def _card_report(taps_f: np.ndarray, taps_q: np.ndarray, count: np.ndarray, fmt:
     and quantized taps and the number of cells where each tap is present (``_present_counts``)
     instead of per-cell words (the same figures: a tap counts once per cell that has it)."""
     used = count > 0
-    allf = np.concatenate([taps_f[used]] + [e.ravel() for e in extra_float])
-    allq = np.concatenate([taps_q[used]] + [e.ravel() for e, _ in extra_raw])
-    deq = np.concatenate([to_float(taps_q[used], fmt)] + [to_float(e, f).ravel() for e, f in extra_raw])
-    err = np.abs(deq - allf)
-    scale = float(np.abs(allf).max()) or 1.0
-    n_extra = sum(e.size for e in extra_float)
-    dead = (allf != 0) & (allq == 0)
-    weight = np.concatenate([count[used], np.ones(n_extra, np.int64)])
-    slot_taps = int(count.sum())
     active = int((count * (taps_q != 0)).sum())
-    zero_pairs = [] if active else [(0, 0)]
-    left = [f"{slot_taps - active} zero taps of {slot_taps} tap slots (no multiply, no memory)"]
-    if zero_pairs:
-        left.append(f"{len(zero_pairs)} uncoupled layer pairs without a path: {zero_pairs}")
-    return QuantReport(
-        coef_max_abs_error=float(err.max()) if err.size else 0.0,
-        coef_max_rel_error=float(err.max() / scale) if err.size else 0.0,
-        saturated_taps=int(sat), dead_taps=int((weight * dead).sum()), active_taps=active, slot_taps=slot_taps,
-        zero_layer_pairs=zero_pairs, shared_layers=False, left_out=left)
+    return _summary(taps_f[used], taps_q[used], fmt, count[used], extra_float, extra_raw, sat, int(count.sum()),
+                    active, [] if active else [(0, 0)], False, 1)
 
 
 @njit(cache=True)

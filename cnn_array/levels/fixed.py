@@ -18,10 +18,10 @@ import numpy as np
 from cnn_array.levels.base import (NOTHING, Level, Record, State, Trace, no_program, record_rows, tile_plan,
                                    tile_refusal, tiling_options)
 from cnn_array.loads import Loads
+from cnn_array.memory import footprint
 from cnn_array.models.fixed import FixedModel, FixedState
 from cnn_array.models.stencil import StencilModel
 from cnn_array.problem import Problem
-from cnn_array.memory import footprint
 from cnn_array.tiling import K_MAX, TiledModel
 from fixedpoint import to_float
 from templates.program import Program, space_variant
@@ -89,7 +89,7 @@ class FixedLevel(Level):
         inner = eng.initial(x, w)
         inner.events_per_step = None            # the trace carries per-step events
         extra = {}
-        if plan is None and self._untiled(problem) and _needs_tiles(problem, self.options):
+        if self._untiled(problem) and _needs_tiles(problem, self.options):
             # rounds of every halo the planner may pick, counted as the advances come (the plan
             # itself is made only if the report asks for it)
             halo = self.options.get("halo")

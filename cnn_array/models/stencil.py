@@ -33,7 +33,7 @@ from fixedpoint.kernels import dither_offset, ef_remainder
 from fixedpoint.kernels_f64 import EXACT_F64, cast_any, fit_any, rescale_any
 from fixedpoint.modes import EV_NONE
 from templates.datapath import KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, Boundary, Datapath
-from templates.program import Program, grid_boundary, space_variant
+from templates.program import Program, grid_boundary, register_cell
 
 __all__ = ["BLOCK", "PARALLEL_CELLS", "StencilModel"]
 
@@ -568,12 +568,12 @@ class StencilModel:
     def _taps(prog: Program, P: int) -> list[tuple]:
         """The taps a step multiplies, as (layer p, register, source layer q, flat offset, register
         word, per-cell words or None for a register): a tap zero for every cell is left out, one
-        with the same word in every cell that has it is a register. A space-invariant program
-        (``space_variant``) reads its register set off one cell that has every tap."""
-        L, (R, C) = prog.n_layers, prog.grid
+        with the same word in every cell that has it is a register. A space-invariant program reads
+        its register set off its ``register_cell``."""
+        L = prog.n_layers
         out = []
-        if not space_variant(prog) and R >= 3 and C >= 3:
-            ref = (R // 2) * C + C // 2                     # an interior cell: every tap present
+        ref = register_cell(prog)
+        if ref is not None:
             for p in range(L):
                 for q in range(L):
                     for s in range(9):
