@@ -89,7 +89,9 @@ def run(quick: bool = False) -> Results:
         direct[tag] = median_time(lambda raw=raw, st=st: raw.advance(st, 5, cells, words), repeat=9, min_time=0.05)
         res.add(f"{tag}advance_s.{n}", direct[tag], "s", f"{type(raw).__name__}.advance alone, same 5 steps and words")
     res.add(f"stencil_vs_csr_advance_ratio.{n}", direct["csr_"] / direct[""], "x", "CSR time / stencil time")
-    res.add(f"bridge_overhead_s.{n}", step["fixed"] - direct[""], "s", "step() - advance(): gather, quantize, SI state")
+    res.add(f"bridge_overhead_s.{n}", step["fixed"] - direct[""], "s",
+            "step() - advance(): < 0 when the one-call tick (gather, force words, SI state in the kernel) "
+            "beats advance() fed words")
     sim = loops["fixed"].run_simulated(ticks).summary()
     res.add(f"simulated_p99_tick_s.{n}", sim["p99_s"], "s", "run_simulated (not paced), fixed point")
 

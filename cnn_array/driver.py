@@ -143,6 +143,26 @@ class Driver:
         self._check(tr)
         return tr
 
+    def advance_held(self, steps: int, force: np.ndarray, u: np.ndarray, v: np.ndarray) -> int | None:
+        """Advance ``steps`` steps with ``force`` ((n, 3) N, float64, C order) held on its non-zero
+        rows, in one call of the level (``Level.advance_held``: a haptic tick), checked as
+        ``advance`` checks a chunk; the SI state into u (m), v (m/s). Returns the loaded rows (-1 - i:
+        row i is NaN, no step ran), or None when the level has no such path or the driver records
+        (then gather the loads and call ``advance``)."""
+        if self.record.every > 0 or self._force_limit is None:
+            return None
+        t0 = time.perf_counter()
+        out = self.level.advance_held(self.state, steps, force, self._force_limit, u, v)
+        if out is None:
+            return None
+        tr, rows, clipped = out
+        self.clipped_inputs += clipped
+        self.wall_s += time.perf_counter() - t0
+        if self.keep and tr.steps:
+            self._ev.append(tr.events)
+        self._check(tr)
+        return rows
+
     def _book_clipped(self, loads: Loads, k0: int, steps: int) -> None:
         """Force words the host write saturates (a force beyond the program's input range, f_scale x
         the state format's largest value) count as saturation events of their cells, and in

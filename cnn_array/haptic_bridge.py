@@ -43,12 +43,12 @@ from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
-from numba import njit
 
 from cnn_array import levels
 from cnn_array.chips import Chip, load_chip
 from cnn_array.driver import Checks, Driver, growth_limit
 from cnn_array.loads import Loads
+from cnn_array.models.fixed import gather_rows, si_rows
 from cnn_array.microarch import MicroArch, bus_cycles, readback_cycles, step_cycles
 from cnn_array.problem import build_template, deformation_problem, program_problem
 from cnn_array.scene import Scene, load_scene
@@ -73,38 +73,6 @@ READBACKS = ("state", "contact")
 H_POLICIES = ("stable", "scene")
 STABLE_MARGIN = 0.9          # scaling curve: h <= 0.9 x the stable bound of the net's top mode
 _NEIGHBOURHOOD = 9           # cells of a 3 x 3 contact neighbourhood
-
-
-# ----------------------------------------------------------------------------------- per-tick kernels
-
-@njit(cache=True)
-def _gather(force, L, cells, vals):
-    """Rows of ``force`` (n, 3) with a non-zero entry in the first L columns: their ids into
-    ``cells``, their L components into ``vals`` (n, L); returns the number of rows, or -1 - i when
-    row i holds a NaN."""
-    nl = 0
-    for i in range(force.shape[0]):
-        for p in range(L):
-            if force[i, p] != force[i, p]:
-                return -1 - i
-            if force[i, p] != 0.0:
-                for q in range(L):
-                    vals[nl, q] = force[i, q]
-                cells[nl] = i
-                nl += 1
-                break
-    return nl
-
-
-@njit(cache=True)
-def _to_si(x, w, cu, cw, h, u, v):
-    """u[i, p] = x[p, i] cu and v[i, p] = (w[p, i] cw) / h for the (L, n) state (x, w) into (n, 3) arrays
-    (the same float64 operations as ``to_float(words) * u_scale`` and ``... / h``)."""
-    L, n = x.shape
-    for i in range(n):
-        for p in range(L):
-            u[i, p] = x[p, i] * cu
-            v[i, p] = (w[p, i] * cw) / h
 
 
 # ------------------------------------------------------------------------------------------- model
@@ -219,24 +187,35 @@ class ChipDeformationModel:
         its non-zero rows; return the new state (SI)."""
         steps = self.steps_for(dt)
         f = np.ascontiguousarray(force, dtype=np.float64)
-        L, n = self.prog.n_layers, self.prog.n_cells
+        n = self.prog.n_cells
         if f.shape != (n, 3):
             raise ValueError(f"ChipDeformationModel.step: force must be ({n}, 3) N, got shape {f.shape}")
-        nl = _gather(f, L, self._cells, self._vals)
+        u = np.zeros((n, 3))
+        v = np.zeros((n, 3))
+        nl = self._driver.advance_held(steps, f, u, v)       # one compiled call where the level has it
+        if nl is None:
+            nl = self._step_loads(steps, f, u, v)
         if nl < 0:
             raise ValueError(f"ChipDeformationModel.step: force on vertex {-1 - nl} is NaN; "
                              "the coupling produced no finite force")
+        return ModelState(self._driver.state.steps * self.h, u, v)
+
+    def _step_loads(self, steps: int, f: np.ndarray, u: np.ndarray, v: np.ndarray) -> int:
+        """``step`` on a level without a one-call tick: the loaded rows gathered into a held
+        ``Loads`` schedule, one driver chunk, the state to SI; returns the loaded rows (or -1 - i
+        when row i is NaN: no step ran)."""
+        nl = gather_rows(f, self.prog.n_layers, self._cells, self._vals)
+        if nl < 0:
+            return nl
         if nl != self._held_n:
-            # the loads are views of the gather buffers, which _gather refills in place: one
+            # the loads are views of the gather buffers, which gather_rows refills in place: one
             # schedule serves every tick with the same number of loaded cells
             self._held = Loads.held(self._cells[:nl], self._vals[:nl])
             self._held_n = nl
         self._driver.advance(steps, self._held)
         st = self._driver.state
-        u = np.zeros((n, 3))
-        v = np.zeros((n, 3))
-        _to_si(st.x, st.w, self._lsb[0], self._lsb[1], self.h, u, v)
-        return ModelState(st.steps * self.h, u, v)
+        si_rows(st.x, st.w, self._lsb[0], self._lsb[1], self.h, u, v)
+        return nl
 
     # -- the rest
     def reset(self) -> None:
@@ -281,7 +260,7 @@ class ChipDeformationModel:
         if self.arithmetic != "fixed":
             raise ValueError("ChipDeformationModel.input_words: only the fixed-point model has input words")
         f = np.ascontiguousarray(force, dtype=np.float64)
-        nl = _gather(f, self.prog.n_layers, self._cells, self._vals)
+        nl = gather_rows(f, self.prog.n_layers, self._cells, self._vals)
         if nl < 0:
             raise ValueError(f"ChipDeformationModel.input_words: force on vertex {-1 - nl} is NaN")
         return self.prog.force_words(self._vals[:nl])

@@ -3,8 +3,8 @@
 In the spirit of PyMTL3's multi-level tests, the cases and checks here do not know the levels:
 a level joins by being in the registry (``cnn_array.levels.REGISTRY``) and in ``DIGITAL`` below.
 
-- **Digital levels** (fixed-point stencil back end, cycle compiled and interpreted paths, RTL under
-  Icarus and Verilator) must give the reference level's words (fixed point, CSR back end, run in
+- **Digital levels** (fixed-point stencil back end and its one-call haptic tick, cycle compiled and
+  interpreted paths, RTL under Icarus and Verilator) must give the reference level's words (fixed point, CSR back end, run in
   one call) at every step, x and w, and the same saturation events per step; they run in uneven
   chunks, so their state carries across calls. Levels with cycles must give the closed-form count
   of every step (``microarch.step_cycles`` with the host words that step writes, derived here from
@@ -399,6 +399,48 @@ def test_the_rtl_cases_are_ones_the_rtl_runs():
         assert case(cid).small
 
 
+class HeldTicks(Level):
+    """The fixed level's one-call haptic tick (``Level.advance_held``) as a level: every step one
+    call with the loads of that step as an (n, 3) force array (a cell listed twice takes its last
+    force, as the stencil back end takes its last word), the state recorded after it."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.inner = levels.get("fixed", backend="stencil")
+        self.name, self.digital = "fixed-held", True
+
+    def supports(self, problem):
+        return self.inner.supports(problem)
+
+    def initial(self, problem, x=None, w=None) -> State:
+        return self.inner.initial(problem, x, w)
+
+    def si(self, problem, x, w):
+        return self.inner.si(problem, x, w)
+
+    def advance(self, state, steps, loads=None, record=EVERY_STEP) -> Trace:
+        p = state.problem
+        xs, ws, evs = [], [], []
+        u, v = np.zeros((p.n_cells, 3)), np.zeros((p.n_cells, 3))
+        for _ in range(steps):
+            f = np.zeros((p.n_cells, 3))
+            if loads is not None and len(loads):
+                for j, row in enumerate(loads.sample(state.steps, 1, p.h)[0]):
+                    f[loads.cells[j], :p.n_layers] = row
+            tr, rows, _ = self.inner.advance_held(state, 1, f, math.inf, u, v)
+            assert rows == int(f.any(axis=1).sum()), "the tick loaded other rows than the force has"
+            xs.append(state.x.copy())
+            ws.append(state.w.copy())
+            evs.append(tr.events)
+        return Trace(steps, state.steps - steps + np.arange(1, steps + 1), np.array(xs),
+                     np.array(ws) if p.kind == "second_order" else None, np.arange(p.n_cells), np.concatenate(evs))
+
+
+@pytest.mark.parametrize("case_id", [c for c in CASES if not c.startswith("scene-")] + ["scene-fig3-ellipsoid"])
+def test_the_one_call_tick_gives_the_reference_words(case_id):
+    check_digital(HeldTicks(), case_id)
+
+
 # ------------------------------------------------------------------------------------ a planted fault
 
 class OneLsbFault(Level):
@@ -444,6 +486,11 @@ def test_a_planted_one_lsb_fault_fails_the_suite(what, level):
     with pytest.raises(AssertionError, match=r"step [34]|step 3 took"):
         check_digital(faulty, "random-2nd-3000-0")
     check_digital(levels.get(level[0], **level[1]), "random-2nd-3000-0")   # and the level itself passes
+
+
+def test_a_planted_fault_fails_the_one_call_tick():
+    with pytest.raises(AssertionError, match=r"step [34]"):
+        check_digital(OneLsbFault(HeldTicks(), at=3, what="w"), "random-2nd-3000-0")
 
 
 # ------------------------------------------------------------------------------------ float level

@@ -13,6 +13,7 @@ import pytest
 
 from cnn_array.chips import load_chip
 from cnn_array.cli import main
+from cnn_array.driver import Checks
 from cnn_array.haptic_bridge import (ChipDeformationModel, EllipsoidFamily, chip_timing, coupling_growth,
                                      largest_stable_coupling, model_timing, readback_words, scene_trajectory,
                                      vertex_normals)
@@ -109,6 +110,51 @@ def test_bit_exact_inside_the_servo_loop_with_a_moving_contact(fixed_model):
     st = _direct_fixed(m.prog, forces, 5)
     x, w = m.raw_state()
     assert np.array_equal(x, st.x) and np.array_equal(w, st.w)
+
+
+@pytest.mark.parametrize("rounding", ["half_even", "floor", "half_away"])
+def test_the_one_call_tick_equals_the_schedule_path_on_the_csr_back_end(fixed_model, rounding):
+    """The stencil back end's one-call tick (gather, force words, steps, clipped words, SI state in
+    one kernel call) against the CSR back end, which gathers a held Loads schedule and runs the
+    driver's chunk: the same words, SI state, events, clipped words and driver verdict every tick,
+    over moving contacts, forces beyond the input range (inf too) and unloaded ticks; a NaN tick
+    is refused on both without a step or a counter moved."""
+    prog = dataclasses.replace(fixed_model.prog, formats=dataclasses.replace(fixed_model.prog.formats, rounding=rounding))
+    fast = ChipDeformationModel(prog, fixed_model.rest_positions())
+    ref = ChipDeformationModel(prog, fixed_model.rest_positions(), backend="csr")
+    assert fast._driver.advance_held(0, np.zeros((400, 3)), np.zeros((400, 3)), np.zeros((400, 3))) is not None
+    assert ref._driver.advance_held(0, np.zeros((400, 3)), np.zeros((400, 3)), np.zeros((400, 3))) is None
+    lim = prog.f_scale * prog.formats.state.max_value
+    forces = _moving_forces(400, 40, seed=5)
+    forces[7][100] = (0.0, 3.0 * lim, -np.inf)               # two words saturate, every step of the tick
+    forces[8][[100, 101]] = (-1.5 * lim, 0.0, 0.2)
+    for k, f in enumerate(forces):
+        a, b = fast.step(f, T), ref.step(f, T)
+        assert np.array_equal(a.u, b.u) and np.array_equal(a.v, b.v) and a.t == b.t, f"tick {k}"
+        assert (fast.saturation_events, fast.clipped_inputs) == (ref.saturation_events, ref.clipped_inputs), f"tick {k}"
+    assert fast.clipped_inputs == 5 * sum(int((np.abs(f) > lim).sum()) for f in forces) > 5 * 4
+    assert fast.stopped == ref.stopped == ""
+    assert all(np.array_equal(x, y) for x, y in zip(fast.raw_state(), ref.raw_state()))
+    before = fast.raw_state(), fast.steps_done, fast.saturation_events
+    nan = np.zeros((400, 3))
+    nan[50] = (0.1, 0.0, 0.0)
+    nan[60] = (0.0, 0.2, np.nan)                 # NaN after a non-zero entry
+    for m in (fast, ref):
+        with pytest.raises(ValueError, match="vertex 60 is NaN"):
+            m.step(nan, T)
+    assert all(np.array_equal(x, y) for x, y in zip(fast.raw_state(), before[0]))
+    assert (fast.steps_done, fast.saturation_events) == before[1:]
+    # the driver's storm check sees the one-call tick's events as it sees a chunk's
+    fast, ref = (ChipDeformationModel.from_scene(f_max_N=0.01, backend=b) for b in ("stencil", "csr"))
+    for m in (fast, ref):
+        m._checks = Checks(storm_fraction=1e-9)
+        m.reset()
+    big = np.zeros((400, 3))
+    big[364] = (0.0, 0.0, -1.0)                 # 100 x f_max: the words clip and the state saturates
+    while not fast.stopped and fast.steps_done < 2000:
+        fast.step(big, T)
+        ref.step(big, T)
+    assert fast.stopped.startswith("saturation storm") and fast.stopped == ref.stopped
 
 
 @pytest.mark.parametrize("rounding", ROUNDING)

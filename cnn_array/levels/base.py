@@ -137,6 +137,16 @@ class Level:
         """Run ``steps`` steps in place on ``state`` under ``loads`` (None: no forces)."""
         raise NotImplementedError
 
+    def advance_held(self, state: State, steps: int, force: np.ndarray, force_limit: float,
+                     u: np.ndarray, v: np.ndarray) -> tuple[Trace, int, int] | None:
+        """A haptic tick in one call, where the level has such a path for ``state``: ``steps`` steps
+        (nothing recorded) with ``force`` ((n, 3) N, float64, C order) held on its non-zero rows, the
+        same words as ``advance`` with those rows as held loads; a component beyond ``force_limit``
+        N saturates its word (an event of its cell each step); the SI state into u (m), v (m/s).
+        Returns (trace, loaded rows or -1 - i when row i is NaN and no step ran, clipped words), or
+        None: no such path (the caller gathers the loads and calls ``advance``)."""
+        return None
+
     def si(self, problem: Problem, x: np.ndarray, w: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
         """Level-unit arrays (..., L, n) to SI: (u m, v m/s) for deformation cells, (x, None) for
         first-order cells."""

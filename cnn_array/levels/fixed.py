@@ -19,7 +19,7 @@ from cnn_array.levels.base import (NOTHING, Level, Record, State, Trace, no_prog
                                    tile_refusal, tiling_options)
 from cnn_array.loads import Loads
 from cnn_array.memory import footprint
-from cnn_array.models.fixed import FixedModel, FixedState
+from cnn_array.models.fixed import FixedModel, FixedState, trace_buffers
 from cnn_array.models.stencil import StencilModel
 from cnn_array.problem import Problem
 from cnn_array.tiling import K_MAX, TiledModel
@@ -104,12 +104,32 @@ class FixedLevel(Level):
         cells, words = load_words(prog, state.steps, steps, loads)
         rc = record.cells_of(prog.n_cells)
         tu, tw = state.engine.advance(inner, steps, cells, words, record.every, rc)
-        if "rounds" in state.extra and steps > 0:   # TilePlan.rounds: one per multiple of k crossed, + 1
-            ks, counts = state.extra["rounds"]
-            counts += (state.steps + steps - 1) // ks - state.steps // ks + 1
+        self._count_rounds(state, steps)
         at = record_rows(record, state.steps, steps)
         state.steps += steps
         return Trace(steps, at, tu, tw if prog.kind == "second_order" else None, rc, inner.last_events)
+
+    def advance_held(self, state: State, steps: int, force: np.ndarray, force_limit: float,
+                     u: np.ndarray, v: np.ndarray) -> tuple[Trace, int, int] | None:
+        """The stencil back end's one-call tick (``StencilModel.advance_held``); None on the others."""
+        eng = state.engine
+        if not isinstance(eng, StencilModel):
+            return None
+        ev, rows, clipped = eng.advance_held(state.inner, steps, force, force_limit, u, v)
+        tc, tu, tw = trace_buffers(None, 0, 0, state.problem.n_layers)      # nothing recorded
+        if rows < 0:
+            return Trace(0, _NO_ROWS, tu, tw, tc, ev[:0]), rows, 0
+        self._count_rounds(state, steps)
+        state.steps += steps
+        return Trace(steps, _NO_ROWS, tu, tw, tc, ev), rows, clipped
+
+    @staticmethod
+    def _count_rounds(state: State, steps: int) -> None:
+        """The rounds of every candidate halo an advance of ``steps`` makes (``TilePlan.rounds``: one
+        per multiple of k crossed, + 1), for a program the chip would tile but the host runs whole."""
+        if "rounds" in state.extra and steps > 0:
+            ks, counts = state.extra["rounds"]
+            counts += (state.steps + steps - 1) // ks - state.steps // ks + 1
 
     def si(self, problem, x, w):
         return si_of_words(problem.program, x, w)
@@ -131,6 +151,9 @@ class FixedLevel(Level):
         rounds = int(counts[np.flatnonzero(ks == plan.steps_per_round)[0]])
         return {"tiling": {**plan.summary(), **plan.moved(rounds),
                            "run": "whole on the host: the tiles' words are the untiled run's (space-invariant taps)"}}
+
+
+_NO_ROWS = np.zeros(0, np.int64)
 
 
 def _needs_tiles(problem: Problem, options: dict) -> bool:

@@ -25,7 +25,8 @@ from fixedpoint.modes import EV_NONE
 from templates.datapath import KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC
 from templates.program import Program
 
-__all__ = ["build_taps", "FixedModel", "FixedState", "load_arrays", "record_trace", "Taps", "trace_buffers"]
+__all__ = ["build_taps", "FixedModel", "FixedState", "gather_rows", "load_arrays", "record_trace", "si_rows", "Taps",
+           "trace_buffers"]
 
 
 @dataclass(frozen=True)
@@ -160,6 +161,37 @@ def _kernel(modes: tuple[int, int, int, int], ef: bool = False, dither: bool = F
         return steps
 
     return run
+
+
+@njit(cache=True)
+def gather_rows(force, L, cells, vals):
+    """Rows of ``force`` (n, >= L) with a non-zero entry in the first L columns (the loaded cells of
+    a haptic tick): their ids into ``cells``, their L components into ``vals`` (n, L); returns the
+    number of rows, or -1 - i when row i holds a NaN in those columns."""
+    nl = 0
+    for i in range(force.shape[0]):
+        nz = False
+        for p in range(L):
+            nz |= force[i, p] != 0.0          # a NaN is != 0 too: rows are tested branch-free
+        if nz:
+            for q in range(L):
+                if force[i, q] != force[i, q]:
+                    return -1 - i
+                vals[nl, q] = force[i, q]
+            cells[nl] = i
+            nl += 1
+    return nl
+
+
+@njit(cache=True)
+def si_rows(x, w, cu, cw, h, u, v):
+    """u[i, p] = x[p, i] cu and v[i, p] = (w[p, i] cw) / h for the (L, n) state (x, w) into (n, >= L)
+    arrays (the same float64 operations as ``to_float(words) * u_scale`` and ``... / h``)."""
+    L, n = x.shape
+    for i in range(n):
+        for p in range(L):
+            u[i, p] = x[p, i] * cu
+            v[i, p] = (w[p, i] * cw) / h
 
 
 def load_arrays(load_cells, load_values, steps: int, layers: int, n_cells: int,

@@ -28,8 +28,8 @@ import numba
 from numba import njit, prange
 
 from cnn_array.halo import fill_halo
-from cnn_array.models.fixed import FixedModel, FixedState, load_arrays, trace_buffers
-from fixedpoint.kernels import dither_offset, ef_remainder
+from cnn_array.models.fixed import FixedModel, FixedState, gather_rows, load_arrays, si_rows, trace_buffers
+from fixedpoint.kernels import dither_offset, ef_remainder, quantize_scaled
 from fixedpoint.kernels_f64 import EXACT_F64, cast_any, fit_any, rescale_any
 from fixedpoint.modes import EV_NONE
 from templates.datapath import KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, Boundary, Datapath
@@ -211,24 +211,44 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
     def run(steps, geom, plan, coefs, bufs, io, loads, events, trace):
         """Advance ``steps`` steps on the caller's words io = (x, w); the groups are built by
         ``StencilModel`` (geometry, plane plan, coefficient planes, padded buffers, loads, event
-        counters, trace). Returns (bad state word, bad w word, bad input word) as ``_pack``."""
+        counters, trace). Returns (bad state word, bad w word, bad input word) as ``_pack``, the
+        number of held rows (-1 - i: row i is NaN, no step ran) and the clipped input words.
+
+        ``loads`` = (compute index, input coefficient and words (steps, n_loads, L) of the loaded
+        cells, held): with rows in ``held``'s force (n, 3) N (``StencilModel.advance_held``) the
+        loads are gathered from it here instead, quantized once (``Program.force_words``) and held
+        over every step, the clipped words booked as events of their cells, and the SI state
+        written into held's (u, v) after the steps; one call per haptic tick."""
         shape, blk, c_lo, c_hi, rrule, crule, r0, r1 = geom
         pl_start, pl_streamed, pl_row, pl_q, pl_off, pl_value, bn_dst, bn_q, bn_off, bn_row, bn_set, lay_set = plan
         planes, self_plane, self_const, bias, live_mask, still_k, still_start = coefs
         xs, ws, ev_flat, es = bufs
         state_x, state_w, state_e, k_start = io
-        load_k, load_coef, load_words = loads
+        load_k, load_coef, load_words, held = loads
+        force, in_coef, hold_cells, hold_vals, f_scale, frac, f_lim, si_u, si_v, cu, cw, hh = held
         ev_step, ev_cell = events
         trace_every, trace_k, trace_u, trace_w = trace
         # numba's on-disk cache keys a closure on its cell values but not on decorator flags: the
         # reference makes ``parallel`` a cell, so the serial and parallel variants do not collide
         parallel  # noqa: B018
         L, R2, P = shape
+        n_loads = load_k.size
+        holding = force.shape[0] > 0
+        if holding:                                     # the tick's loaded rows, as the host writes them
+            n_loads = gather_rows(force, L, hold_cells, hold_vals)
+            if n_loads < 0:
+                return -1, -1, False, n_loads, 0
+            for t in range(n_loads):
+                i = hold_cells[t]
+                load_k[t] = (i // (P - 2) + 1) * P + i % (P - 2) + 1 - (P + 1)
+                load_coef[t] = in_coef[i]
+                if quantize_scaled(hold_vals[t], f_scale, frac, s_lo, s_hi, s_bits, rmode, load_words[0, t]) >= 0:
+                    return -1, -1, False, -1 - i, 0
         # the caller's words into the padded buffers (one call per advance: dispatch costs)
         bad_x, bad_w, bad_in = _pack(state_x, state_w, xs, ws, R2 - 2, P - 2, r0, r1, s_lo, s_hi, v_lo, v_hi, narrow,
                                      load_words)
         if bad_x >= 0 or bad_w >= 0 or bad_in:
-            return bad_x, bad_w, bad_in                 # refused before any step ran
+            return bad_x, bad_w, bad_in, n_loads, 0     # refused before any step ran
         _fill_halo(xs[0], R2 - 2, P - 2, rrule, crule)
         if shaped:                                      # remainders into both step buffers
             _copy_remainders(state_e, es[0], R2 - 2, P - 2, True)
@@ -334,10 +354,10 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
                             for t in range(n):
                                 ap[t] += cv * _out(word(xq[t]), one, kind)
                             j += 1
-                    for t in range(load_k.size):           # input words of the loaded cells
+                    for t in range(n_loads):               # input words of the loaded cells
                         kk = load_k[t] - k0
                         if kk >= 0 and kk < n:
-                            ap[kk] += word(load_coef[t] * load_words[k, t, p])
+                            ap[kk] += word(load_coef[t] * load_words[0 if holding else k, t, p])
                     xp = x[p, o:o + n]
                     xnp = xn[p, o:o + n]
                     wp = w[p, o:o + n]
@@ -428,7 +448,18 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
         _unpack(xs[steps & 1], ws[steps & 1], state_x, state_w, R2 - 2, P - 2, ev_flat, ev_cell, kind < 2, narrow)
         if shaped:
             _copy_remainders(state_e, es[steps & 1], R2 - 2, P - 2, False)
-        return bad_x, bad_w, bad_in
+        clipped = 0
+        if holding:
+            # a force beyond the input range saturates its word: an event of its cell each step
+            # (as ``Driver`` books a schedule's clipped forces)
+            for t in range(n_loads):
+                for q in range(L):
+                    if abs(hold_vals[t, q]) > f_lim:
+                        ev_cell[hold_cells[t]] += steps
+                        clipped += steps
+            if si_u.shape[0] > 0:
+                si_rows(state_x, state_w, cu, cw, hh, si_u, si_v)
+        return bad_x, bad_w, bad_in, n_loads, clipped
 
     return run
 
@@ -563,6 +594,18 @@ class StencilModel:
         self._coefs = (self.planes, self.self_plane, self.self_const, self.bias, self.live_mask, self.still_k,
                        self.still_start)
         self._bufs = (self._xs, self._ws, self._ev_flat, self._es)
+        # held loads (advance_held): gather buffers for every cell; ``advance`` passes empty ones
+        n = prog.n_cells
+        self._in_coef = np.ascontiguousarray(prog.input_coef, np.int64) if prog.kind == "second_order" \
+            else np.zeros(n, np.int64)
+        self._hold = (np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((1, n, L), np.int64),
+                      np.zeros(n, np.int64), np.zeros((n, L)))
+        none = np.zeros((0, 3))
+        self._not_held = (none, self._in_coef, self._hold[3], self._hold[4], 1.0, 0, 0.0, none, none, 1.0, 1.0, 1.0)
+        self._no_trace = (0, *trace_buffers(None, 0, 0, L))
+        f = prog.formats          # force words and the SI state of a held tick (advance_held)
+        self._held_consts = (float(prog.f_scale), f.state.frac_bits, math.ldexp(prog.u_scale, -f.state.frac_bits),
+                             math.ldexp(prog.u_scale, -f.vel.frac_bits), float(prog.h))
 
     @staticmethod
     def _taps(prog: Program, P: int) -> list[tuple]:
@@ -692,7 +735,7 @@ class StencilModel:
         load_words (steps, n_loads, L) are raw input words (a cell listed twice takes its last
         word); returns the traces (rows, L, n_trace) of x and w every ``trace_every`` steps.
         """
-        p, f, L = self.prog, self.prog.formats, self.prog.n_layers
+        p, L = self.prog, self.prog.n_layers
         C, P = self.cols, self.pitch
         lc, lw = load_arrays(load_cells, load_words, steps, L, p.n_cells, known=self._load_key)
         tc, tu, tw = trace_buffers(trace_cells, trace_every, steps, L)
@@ -704,10 +747,40 @@ class StencilModel:
         # one kernel call packs the state into the padded buffers (they persist between calls: no
         # allocation or page faults per call), checks every word, runs the steps and unpacks
         ev = np.zeros(steps, np.int64)
-        bad_x, bad_w, bad_in = self._run(
+        bad = self._run(
             steps, self._geom, self._plan, self._coefs, self._bufs, (state.x, state.w, state.e, int(state.steps)),
-            (load_k, load_coef, lw),
+            (load_k, load_coef, lw, self._not_held),
             (ev, state.events_per_cell), (int(trace_every), (tc // C + 1) * P + tc % C + 1 if tc.size else tc, tu, tw))
+        self._refuse(state, *bad[:3])
+        state.book(steps, ev)
+        return tu, tw
+
+    def advance_held(self, state: FixedState, steps: int, force: np.ndarray, force_limit: float,
+                     u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, int, int]:
+        """Run ``steps`` steps with the forces ``force`` ((n, 3) N, float64, C order) held on its
+        non-zero rows, in one kernel call (a haptic tick): the same words and events as ``advance``
+        fed ``force_words`` of those rows every step. A force component beyond ``force_limit`` N (the
+        input range) saturates its word and counts as an event of its cell in each step; the SI
+        state is written into u (m) and v (m/s), (n, 3) each (second-order programs).
+
+        Returns (events per step, loaded rows, clipped words); loaded rows -1 - i when row i holds
+        a NaN (no step ran, the state is unchanged)."""
+        f_scale, frac, lsb_u, lsb_w, h = self._held_consts
+        hk, hc, hw, cells, vals = self._hold
+        ev = np.zeros(steps, np.int64)
+        bad_x, bad_w, bad_in, n_loads, clipped = self._run(
+            steps, self._geom, self._plan, self._coefs, self._bufs, (state.x, state.w, state.e, int(state.steps)),
+            (hk, hc, hw, (force, self._in_coef, cells, vals, f_scale, frac, float(force_limit), u, v, lsb_u, lsb_w, h)),
+            (ev, state.events_per_cell), self._no_trace)
+        if n_loads < 0:
+            return ev, n_loads, 0
+        self._refuse(state, bad_x, bad_w, bad_in)
+        state.book(steps, ev)
+        return ev, n_loads, clipped
+
+    def _refuse(self, state: FixedState, bad_x: int, bad_w: int, bad_in: bool) -> None:
+        """ValueError naming the first word a call refused (the kernel ran no step then)."""
+        p, f = self.prog, self.prog.formats
         if bad_in:
             raise ValueError(f"stencil model: input words outside the state format {f.state}; "
                              "quantize forces with force_words")
@@ -715,6 +788,4 @@ class StencilModel:
             if bad >= 0:
                 raise ValueError(f"stencil model: {name} word {int(words.flat[bad])} of layer {bad // p.n_cells}, "
                                  f"cell {bad % p.n_cells} is outside the {name} format {fmt}")
-        state.book(steps, ev)
-        return tu, tw
 
