@@ -256,7 +256,13 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
         n_cells = (R2 - 2) * (P - 2)
         # compute range: flat indices P + 1 + c_lo .. P + c_hi (compute index 0 is row 1, col 1)
         nb = (c_hi - c_lo + blk - 1) // blk
-        ev_blk = np.zeros(nb, np.int64)                 # events per block of a step
+        # events per block of a step. Outside the block loop only plain loops: with parallel=True
+        # numba makes an array expression or a reduction (np.zeros, .sum()) a parallel region of
+        # its own, and each region costs a wake-up of the waiting threads (about 12 us with the
+        # passive wait policy, fixedpoint.threads) on every step
+        ev_blk = np.empty(nb, np.int64)
+        for b in range(nb):
+            ev_blk[b] = 0
         for k in range(steps):
             cur = k & 1
             x = xs[cur]
@@ -435,7 +441,10 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
                             blk_ev += e
                 ev_blk[b] = blk_ev
             _fill_halo(xn, R2 - 2, P - 2, rrule, crule)
-            ev_step[k] = ev_blk.sum()
+            n_ev = 0
+            for b in range(nb):
+                n_ev += ev_blk[b]
+            ev_step[k] = n_ev
             if trace_every > 0 and (k + 1) % trace_every == 0:        # as fixed.record_trace
                 row = (k + 1) // trace_every - 1
                 if row < trace_u.shape[0]:
