@@ -5,10 +5,12 @@ model's closed form, and the scaling of the tick with the net size.
 ``ChipDeformationModel.step(force, dt)`` runs ``dt / h`` chip steps as one checked chunk of the run
 driver (``cnn_array.driver``) on the fixed-point or float level, with the (n, 3) force (N) held
 over the tick on the cells whose rows are non-zero (the contact cell: it may move between ticks).
-In fixed point the force is quantized into input words by ``Program.force_words``, so a run
+In fixed point the force is quantized into input words as ``Program.force_words`` does, so a run
 through the bridge is bit-identical to the fixed level fed the same forces. Grid programs (every
-shipped scene) run on the stencil back end (same words, 4.7x less host time per tick on
-fig3-ellipsoid, docs/performance.md), general meshes on the CSR back end.
+shipped scene) run on the stencil back end, where the whole tick is one compiled call
+(``Driver.advance_held``: gather, force words, steps, clipped words, SI state; 61 us per tick on
+fig3-ellipsoid, docs/performance.md); general meshes on the CSR back end and the float level
+gather a held ``Loads`` schedule and run ``Driver.advance``.
 
 ``chip_timing`` fills ``haptics.latency.ChipTiming`` from ``cnn_array.microarch``:
 
