@@ -144,6 +144,12 @@ def test_the_one_call_tick_equals_the_schedule_path_on_the_csr_back_end(fixed_mo
             m.step(nan, T)
     assert all(np.array_equal(x, y) for x, y in zip(fast.raw_state(), before[0]))
     assert (fast.steps_done, fast.saturation_events) == before[1:]
+    eng, inner = fast._driver.state.engine, fast._driver.state.inner
+    for bad in (np.zeros((399, 3)), np.zeros((400, 2)), np.zeros((400, 3), np.float32), np.zeros((3, 400)).T):
+        with pytest.raises(ValueError, match="advance_held needs force as a C-order float64"):
+            eng.advance_held(inner, 5, bad, 1.0, np.zeros((400, 3)), np.zeros((400, 3)))
+    with pytest.raises(ValueError, match="advance_held needs v as"):
+        eng.advance_held(inner, 5, np.zeros((400, 3)), 1.0, np.zeros((400, 3)), np.zeros((40, 3)))
     # the driver's storm check sees the one-call tick's events as it sees a chunk's
     fast, ref = (ChipDeformationModel.from_scene(f_max_N=0.01, backend=b) for b in ("stencil", "csr"))
     for m in (fast, ref):

@@ -774,6 +774,11 @@ class StencilModel:
 
         Returns (events per step, loaded rows, clipped words); loaded rows -1 - i when row i holds
         a NaN (no step ran, the state is unchanged)."""
+        n, L = self.prog.n_cells, self.prog.n_layers
+        for name, a in (("force", force), ("u", u), ("v", v)):      # the kernel does not check bounds
+            if a.dtype != np.float64 or a.ndim != 2 or a.shape[0] != n or a.shape[1] < L or not a.flags.c_contiguous:
+                raise ValueError(f"stencil model: advance_held needs {name} as a C-order float64 ({n}, 3) array, "
+                                 f"got {a.dtype} {a.shape}")
         f_scale, frac, lsb_u, lsb_w, h = self._held_consts
         hk, hc, hw, cells, vals = self._hold
         ev = np.zeros(steps, np.int64)
