@@ -399,15 +399,14 @@ def test_the_rtl_cases_are_ones_the_rtl_runs():
         assert case(cid).small
 
 
-class HeldTicks(Level):
-    """The fixed level's one-call haptic tick (``Level.advance_held``) as a level: every step one
-    call with the loads of that step as an (n, 3) force array (a cell listed twice takes its last
-    force, as the stencil back end takes its last word), the state recorded after it."""
+class Wrapped(Level):
+    """A digital level that runs ``inner``'s ``supports``, ``initial`` and ``si`` (the suite's
+    wrappers change ``advance`` only)."""
 
-    def __init__(self) -> None:
+    def __init__(self, inner: Level) -> None:
         super().__init__()
-        self.inner = levels.get("fixed", backend="stencil")
-        self.name, self.digital = "fixed-held", True
+        self.inner = inner
+        self.name, self.digital, self.has_cycles = inner.name, True, inner.has_cycles
 
     def supports(self, problem):
         return self.inner.supports(problem)
@@ -417,6 +416,16 @@ class HeldTicks(Level):
 
     def si(self, problem, x, w):
         return self.inner.si(problem, x, w)
+
+
+class HeldTicks(Wrapped):
+    """The fixed level's one-call haptic tick (``Level.advance_held``) as a level: every step one
+    call with the loads of that step as an (n, 3) force array (a cell listed twice takes its last
+    force, as the stencil back end takes its last word), the state recorded after it."""
+
+    def __init__(self) -> None:
+        super().__init__(levels.get("fixed", backend="stencil"))
+        self.name = "fixed-held"
 
     def advance(self, state, steps, loads=None, record=EVERY_STEP) -> Trace:
         p = state.problem
@@ -443,23 +452,13 @@ def test_the_one_call_tick_gives_the_reference_words(case_id):
 
 # ------------------------------------------------------------------------------------ a planted fault
 
-class OneLsbFault(Level):
+class OneLsbFault(Wrapped):
     """A digital level with one planted fault: one LSB added to a word, an event or a cycle count
     after step ``at`` (1-based); otherwise the wrapped level itself."""
 
     def __init__(self, inner: Level, at: int, what: str) -> None:
-        super().__init__()
-        self.inner, self.at, self.what = inner, at, what
-        self.name, self.digital, self.has_cycles = inner.name, True, inner.has_cycles
-
-    def supports(self, problem):
-        return self.inner.supports(problem)
-
-    def initial(self, problem, x=None, w=None) -> State:
-        return self.inner.initial(problem, x, w)
-
-    def si(self, problem, x, w):
-        return self.inner.si(problem, x, w)
+        super().__init__(inner)
+        self.at, self.what = at, what
 
     def advance(self, state, steps, loads=None, record=EVERY_STEP) -> Trace:
         parts = []

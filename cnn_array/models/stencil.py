@@ -108,6 +108,13 @@ def _unpack(xs, ws, x, w, R, C, ev_flat, ev_cell, second_order, narrow):
 
 
 @njit(cache=True, inline="always")
+def _compute_index(cell, C):
+    """Compute-range index of grid cell(s) ``cell`` of a C-column grid (index 0 is row 1, col 1 of
+    the padded layout, pitch C + 2); works on an int or an int array."""
+    return (cell // C) * (C + 2) + cell % C
+
+
+@njit(cache=True, inline="always")
 def _out(v, one, kind):
     """The word a neighbour sees: the output y = f(x) of a Chua-Yang cell, else the state itself."""
     return min(max(v, -one), one) if kind == KIND_CHUA_YANG else v
@@ -240,7 +247,7 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
                 return -1, -1, False, n_loads, 0
             for t in range(n_loads):
                 i = hold_cells[t]
-                load_k[t] = (i // (P - 2) + 1) * P + i % (P - 2) + 1 - (P + 1)
+                load_k[t] = _compute_index(i, P - 2)
                 load_coef[t] = in_coef[i]
                 if quantize_scaled(hold_vals[t], f_scale, frac, s_lo, s_hi, s_bits, rmode, load_words[0, t]) >= 0:
                     return -1, -1, False, -1 - i, 0
@@ -729,8 +736,7 @@ class StencilModel:
         (a haptic loop loads the same contact cell tick after tick)."""
         key = lc.tobytes()
         if self._load_key != key:
-            C, P = self.cols, self.pitch
-            k = (lc // C + 1) * P + lc % C + 1 - (P + 1)
+            k = _compute_index(lc, self.cols)
             coef = self.prog.input_coef[lc].astype(np.int64) if self.prog.kind == "second_order" \
                 else np.zeros(lc.size, np.int64)
             self._load_key, self._load_cache = key, (k, coef)
