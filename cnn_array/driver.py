@@ -179,7 +179,7 @@ class Driver:
     def _check(self, tr: Trace) -> None:
         st, p, c = self.state, self.problem, self.checks
         if tr.events is not None and c.storm_fraction is not None:
-            ev = int(tr.events.sum())
+            ev = int(tr.events.sum()) if tr.event_total is None else tr.event_total
             if ev > c.storm_fraction * tr.steps * p.n_layers * p.n_cells:
                 worst = int(np.argmax(st.events_per_cell)) if st.events_per_cell is not None else -1
                 self.stopped = (f"saturation storm at step {st.steps}: {ev} events in {tr.steps} steps; "

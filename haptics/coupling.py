@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 __all__ = ["felt_stiffness_bound", "VirtualCoupling"]
 
@@ -28,6 +29,23 @@ class VirtualCoupling:
     def force(self, x_stylus: np.ndarray, v_stylus: np.ndarray, x_cell: np.ndarray, v_cell: np.ndarray) -> np.ndarray:
         """Force on the cell, N: k_c (x_stylus - x_cell) + b_c (v_stylus - v_cell) (positions m, velocities m/s)."""
         return self.stiffness_N_per_m * (x_stylus - x_cell) + self.damping_Ns_per_m * (v_stylus - v_cell)
+
+    def force_on(self, x_stylus: np.ndarray, v_stylus: np.ndarray, rest: np.ndarray, u: np.ndarray, v: np.ndarray,
+                 cell: int, out: np.ndarray) -> np.ndarray:
+        """``force`` on cell ``cell`` of a net at rest positions ``rest`` displaced by ``u`` ((n, 3) m)
+        moving at ``v`` ((n, 3) m/s), written into row ``cell`` of ``out`` ((n, 3) N), which is
+        returned as a view: the same float operations as ``force``, in one compiled call (the
+        per-tick path of the servo loop)."""
+        _force_on(float(self.stiffness_N_per_m), float(self.damping_Ns_per_m), x_stylus, v_stylus, rest, u, v,
+                  int(cell), out)
+        return out[cell]
+
+
+@njit(cache=True)
+def _force_on(k, b, xs, vs, rest, u, v, i, out):
+    """out[i] = k (xs - (rest[i] + u[i])) + b (vs - v[i]), component by component."""
+    for a in range(3):
+        out[i, a] = k * (xs[a] - (rest[i, a] + u[i, a])) + b * (vs[a] - v[i, a])
 
 
 def felt_stiffness_bound(k_coupling: float, k_env: float) -> float:

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from haptics.yamlio import load_mapping
 
@@ -86,23 +87,15 @@ class Device:
         was = over | ~finite
         return (q[0], bool(was[0])) if single else (q, was)
 
-    def _clamp_one(self, f: np.ndarray) -> tuple[np.ndarray, bool]:
-        """``clamp`` for one (3,) vector with Python floats (the per-tick path: a few microseconds)."""
-        fx, fy, fz = float(f[0]), float(f[1]), float(f[2])
-        fmax, res = self.max_force_N, self.force_resolution_N
-        if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz)):
-            return np.zeros(3), True
-        norm = math.sqrt(fx * fx + fy * fy + fz * fz)
-        over = norm > fmax
-        if over:
-            s = fmax / norm
-            fx, fy, fz = fx * s, fy * s, fz * s
-        qx, qy, qz = math.trunc(fx / res) * res, math.trunc(fy / res) * res, math.trunc(fz / res) * res
-        if qx * qx + qy * qy + qz * qz > fmax * fmax:
-            qx -= math.copysign(res, qx) if qx else 0.0
-            qy -= math.copysign(res, qy) if qy else 0.0
-            qz -= math.copysign(res, qz) if qz else 0.0
-        return np.array([qx, qy, qz]), over
+    def _clamp_one(self, f: np.ndarray, sign: float = 1.0) -> tuple[np.ndarray, bool]:
+        """``clamp`` of ``sign`` x one (3,) vector, in one compiled call (the per-tick path)."""
+        return _clamp_vector(np.ascontiguousarray(f, dtype=np.float64), float(sign), self.max_force_N,
+                             self.force_resolution_N)
+
+    def reaction(self, f_cell: np.ndarray) -> tuple[np.ndarray, bool]:
+        """What the user feels for the coupling force ``f_cell`` ((3,) N) on the contact cell:
+        ``clamp(-f_cell)`` (same floats), without the temporary -f_cell."""
+        return self._clamp_one(f_cell, -1.0)
 
     def quantize_position(self, pos: np.ndarray) -> np.ndarray:
         """Round position(s) (m) to the nearest multiple of the encoder resolution on each axis.
@@ -116,6 +109,29 @@ class Device:
         """Boolean mask of positions (m, (3,) or (k, 3)) farther than the workspace radius from ``center``."""
         d = np.asarray(pos, dtype=float) - np.asarray(center, dtype=float)
         return np.linalg.norm(d, axis=-1) > self.workspace_radius_m
+
+
+@njit(cache=True)
+def _clamp_vector(f, sign, fmax, res):
+    """(q, clamped) of ``Device.clamp`` for the one vector sign x f (3,): scaled to norm fmax if
+    above it, each component truncated toward zero to a multiple of res, one LSB more toward zero
+    on every non-zero axis if rounding left it an ulp above; a non-finite vector gives zeros, True."""
+    fx, fy, fz = sign * f[0], sign * f[1], sign * f[2]
+    q = np.zeros(3)
+    if not (math.isfinite(fx) and math.isfinite(fy) and math.isfinite(fz)):
+        return q, True
+    norm = math.sqrt(fx * fx + fy * fy + fz * fz)
+    over = norm > fmax
+    if over:
+        s = fmax / norm
+        fx, fy, fz = fx * s, fy * s, fz * s
+    qx, qy, qz = np.trunc(fx / res) * res, np.trunc(fy / res) * res, np.trunc(fz / res) * res
+    if qx * qx + qy * qy + qz * qz > fmax * fmax:
+        qx -= math.copysign(res, qx) if qx else 0.0
+        qy -= math.copysign(res, qy) if qy else 0.0
+        qz -= math.copysign(res, qz) if qz else 0.0
+    q[0], q[1], q[2] = qx, qy, qz
+    return q, over
 
 
 def available_devices() -> list[str]:

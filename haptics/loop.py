@@ -176,15 +176,21 @@ class ServoLoop:
         t = np.arange(ticks) * T
         dyn = self.trajectory if isinstance(self.trajectory, DeviceStylus) else None
         kind = self.trajectory.kind
-        true_pos = None if dyn is not None else self.trajectory.position(t)
         tracker = ContactTracker(self.detector, kind)
+        if dyn is None:
+            # a scripted stylus: its encoder readings and their backward differences do not depend
+            # on the loop, so they are read off arrays made before it (the same elementwise float
+            # operations as the per-tick path of a DeviceStylus below)
+            true_pos = self.trajectory.position(t)
+            read = dev.quantize_position(true_pos)
+            read_v = np.zeros((ticks, 3))
+            read_v[1:] = (read[1:] - read[:-1]) / T
 
-        rec_x = np.zeros((ticks, 3))
+        rec_xt = np.zeros((ticks, 3))
         rec_f = np.zeros((ticks, 3))
         rec_fc = np.zeros((ticks, 3))
         rec_c = np.full(ticks, -1, dtype=np.intp)
         rec_u = np.zeros((ticks, 3))
-        rec_e = np.zeros(ticks)
         rec_mt = np.zeros(ticks)
         rec_ct = np.zeros(ticks)
         rec_late = np.zeros(ticks)
@@ -196,11 +202,10 @@ class ServoLoop:
         v = np.zeros((n, 3))
         zero3 = np.zeros(3)
         force = np.zeros((n, 3))
+        rest = self.rest
         prev_idx = -1
         last_out = zero3
         xq_prev = None
-        x_prev = None
-        work = 0.0
         clock = time.perf_counter
         release = clock()
         for k in range(ticks):
@@ -212,48 +217,51 @@ class ServoLoop:
                     pass
             t0 = clock()
             # read stylus (encoder-quantized) and estimate its velocity by backward difference
-            x_true = dyn.position() if dyn is not None else true_pos[k]
-            xq = dev.quantize_position(x_true)
-            v_s = zero3 if xq_prev is None else (xq - xq_prev) / T
-            if x_prev is not None:
-                work += float(last_out @ (x_true - x_prev))
+            if dyn is None:
+                x_true, xq, v_s = true_pos[k], read[k], read_v[k]
+            else:
+                x_true = dyn.position()
+                xq = dev.quantize_position(x_true)
+                v_s = zero3 if xq_prev is None else (xq - xq_prev) / T
             idx = tracker.update(xq, u)
             t1 = clock()
             if prev_idx >= 0:
                 force[prev_idx] = 0.0                # one buffer for all ticks: clear last tick's row
             prev_idx = idx
-            if idx >= 0:
-                f_cell = coupling.force(xq, v_s, self.rest[idx] + u[idx], v[idx])
-                force[idx] = f_cell
-            else:
-                f_cell = zero3
+            # the force on the contact cell, written into its row (f_cell views that row: used
+            # and recorded this tick, cleared at the next)
+            f_cell = coupling.force_on(xq, v_s, rest, u, v, idx, force) if idx >= 0 else zero3
             t2 = clock()
             state = model.step(force, T)
             t3 = clock()
-            out, was_clamped = dev.clamp(-f_cell)
+            out, was_clamped = dev.reaction(f_cell)
             t4 = clock()
             missed = (t4 > release + budget) if realtime else (t4 - t0 > budget)
             if missed:
                 out = last_out
+            rec_xt[k] = x_true
             if dyn is not None:
                 dyn.advance(out)
             u, v = state.u, state.v
-            rec_x[k] = xq
             rec_f[k] = out
             rec_fc[k] = f_cell
             rec_c[k] = idx
             if idx >= 0:
                 rec_u[k] = u[idx]
-            rec_e[k] = work
             rec_mt[k] = state.t
             rec_ct[k] = t4 - t0
             rec_late[k] = (t0 - release) if realtime else 0.0
             rec_miss[k] = missed
             rec_clamp[k] = was_clamped
             st[0, k], st[1, k], st[2, k], st[3, k] = t1 - t0, t2 - t1, t3 - t2, t4 - t3
-            last_out, xq_prev, x_prev = out, xq, x_true
+            last_out, xq_prev = out, xq
             if realtime:
                 release = max(release + T, t4)
+        rec_x = read if dyn is None else dev.quantize_position(rec_xt)
+        # the work of the device force on the stylus: the force output at tick k - 1 is held while
+        # the stylus moves to its tick-k position (summed after the loop: no work in the ticks)
+        rec_e = np.zeros(ticks)
+        rec_e[1:] = np.cumsum(np.einsum("ij,ij->i", rec_f[:-1], rec_xt[1:] - rec_xt[:-1]))
         return LoopResult("realtime" if realtime else "simulated", self.rate_hz, budget, self.passivity,
                           t, rec_x, rec_f, rec_fc, rec_c, rec_u, rec_e, rec_mt, rec_ct, rec_late,
                           rec_miss, rec_clamp, dict(zip(STAGES, st)))

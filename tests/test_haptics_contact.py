@@ -83,6 +83,17 @@ def test_coupling_force_formula():
     c = VirtualCoupling(300.0, 2.0)
     f = c.force(np.array([0, 0, -0.01]), np.array([0, 0, -0.1]), np.array([0, 0, -0.004]), np.array([0, 0, 0.05]))
     assert np.allclose(f, [0, 0, 300 * -0.006 + 2.0 * -0.15])
+    # the loop's compiled path writes the same floats into the cell's row of a force array
+    rng = np.random.default_rng(3)
+    rest, u, v = rng.standard_normal((3, 50, 3))
+    out = np.zeros((50, 3))
+    for _ in range(200):
+        i = int(rng.integers(50))
+        xs, vs = rng.standard_normal((2, 3))
+        out[:] = 0.0
+        got = c.force_on(xs, vs, rest, u, v, i, out)
+        assert np.array_equal(got, c.force(xs, vs, rest[i] + u[i], v[i])) and np.shares_memory(got, out)
+        assert not np.delete(out, i, axis=0).any()             # no other row written
     with pytest.raises(ValueError):
         VirtualCoupling(-1.0)
 

@@ -127,12 +127,16 @@ def test_clamp_batch_matches_single(f, name):
     for i in range(len(f)):
         qi, wi = d.clamp(f[i])
         assert np.array_equal(qi, q[i]) and wi == was[i]
+        qr, wr = d.reaction(-f[i])                  # the loop's path: clamp of the negated coupling force
+        assert np.array_equal(qr, q[i]) and wr == was[i]
 
 
 def test_clamp_non_finite_gives_zero_and_flags():
     d = DEVICES["omni"]
     for bad in ([np.nan, 0, 0], [np.inf, 1, 1], [0, -np.inf, 0]):
         q, was = d.clamp(np.array(bad, dtype=float))
+        assert np.array_equal(q, np.zeros(3)) and was
+        q, was = d.reaction(np.array(bad, dtype=float))
         assert np.array_equal(q, np.zeros(3)) and was
     q, was = d.clamp(np.array([[np.nan, 0, 0], [1e9, 0, 0], [0.1, 0, 0]]))
     assert list(was) == [True, True, False] and q[1, 0] <= 3.3 and q[1, 0] > 3.3 - 2 * d.force_resolution_N

@@ -92,7 +92,8 @@ class Trace:
     ``at``: (rows,) the state's step count after each recorded step; ``x``, ``w``: (rows, L,
     n_rec) states there (level units; ``w`` None when the level has none); ``cells``: the recorded
     cells; ``events``: (steps,) events per step (digital levels, else None); ``cycles``: (steps,)
-    clock cycles per step (levels with cycles, else None).
+    clock cycles per step (levels with cycles, else None); ``event_total``: the sum of ``events``
+    when the level counted it on the way (else None: summed when needed).
     """
 
     steps: int
@@ -102,6 +103,7 @@ class Trace:
     cells: np.ndarray
     events: np.ndarray | None = None
     cycles: np.ndarray | None = None
+    event_total: int | None = None
 
 
 class Level:

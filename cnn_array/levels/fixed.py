@@ -19,7 +19,7 @@ from cnn_array.levels.base import (NOTHING, Level, Record, State, Trace, no_prog
                                    tile_refusal, tiling_options)
 from cnn_array.loads import Loads
 from cnn_array.memory import footprint
-from cnn_array.models.fixed import FixedModel, FixedState, trace_buffers
+from cnn_array.models.fixed import FixedModel, FixedState
 from cnn_array.models.stencil import StencilModel
 from cnn_array.problem import Problem
 from cnn_array.tiling import K_MAX, TiledModel
@@ -115,13 +115,14 @@ class FixedLevel(Level):
         eng = state.engine
         if not isinstance(eng, StencilModel):
             return None
-        ev, rows, clipped = eng.advance_held(state.inner, steps, force, force_limit, u, v)
-        tc, tu, tw = trace_buffers(None, 0, 0, state.problem.n_layers)      # nothing recorded
+        ev, rows, clipped, total = eng.advance_held(state.inner, steps, force, force_limit, u, v)
+        tc, tu, tw = eng.no_trace
         if rows < 0:
-            return Trace(0, _NO_ROWS, tu, tw, tc, ev[:0]), rows, 0
-        self._count_rounds(state, steps)
+            return Trace(0, _NO_ROWS, tu, tw, tc, ev[:0], event_total=0), rows, 0
+        if "rounds" in state.extra:
+            self._count_rounds(state, steps)
         state.steps += steps
-        return Trace(steps, _NO_ROWS, tu, tw, tc, ev), rows, clipped
+        return Trace(steps, _NO_ROWS, tu, tw, tc, ev, event_total=total), rows, clipped
 
     @staticmethod
     def _count_rounds(state: State, steps: int) -> None:

@@ -37,6 +37,7 @@ from templates.program import Program, grid_boundary, register_cell
 
 __all__ = ["BLOCK", "PARALLEL_CELLS", "StencilModel"]
 
+_F64 = np.dtype(np.float64)
 PARALLEL_CELLS = 4096               # nets at least this large split blocks over the machine's cores
 BLOCK = 1024                        # about this many flat words per block: its accumulators stay in L1
 
@@ -62,22 +63,27 @@ def _pack(x, w, xs, ws, R, C, r0, r1, lo, hi, wlo, whi, narrow, load_words):
     bad_x = -1
     bad_w = -1
     for p in range(x.shape[0]):
-        for r in range(R):
-            xr, wr = x[p, r * C:(r + 1) * C], w[p, r * C:(r + 1) * C]
-            n_bad = 0                     # counted branch-free (vectorises), located only if any
-            for buf in range(1 if r0 <= r < r1 else 2):
-                xd = xs[buf, p, (r + 1) * P + 1:(r + 1) * P + C + 1]
-                wd = ws[buf, p, (r + 1) * P + 1:(r + 1) * P + C + 1]
+        # per-layer 1-D views indexed from range() loops: no per-row slices (they cost more than
+        # the copy on small nets), and the inner loops still vectorise
+        xp, wp = x[p], w[p]
+        for buf in range(2):
+            xd, wd = xs[buf, p], ws[buf, p]
+            for r in range(R):
+                if buf == 1 and r0 <= r < r1:
+                    continue
+                i = (r + 1) * P + 1
+                j = r * C
+                n_bad = 0                 # counted branch-free (vectorises), located only if any
                 for c in range(C):
-                    xd[c] = np.int32(xr[c]) if narrow else xr[c]
-                    wd[c] = np.int32(wr[c]) if narrow else wr[c]
-                    n_bad += (xr[c] < lo) | (xr[c] > hi) | (wr[c] < wlo) | (wr[c] > whi)
-            if n_bad:
-                for c in range(C):
-                    if bad_x < 0 and (xr[c] < lo or xr[c] > hi):
-                        bad_x = p * R * C + r * C + c
-                    if bad_w < 0 and (wr[c] < wlo or wr[c] > whi):
-                        bad_w = p * R * C + r * C + c
+                    xd[i + c] = np.int32(xp[j + c]) if narrow else xp[j + c]
+                    wd[i + c] = np.int32(wp[j + c]) if narrow else wp[j + c]
+                    n_bad += (xp[j + c] < lo) | (xp[j + c] > hi) | (wp[j + c] < wlo) | (wp[j + c] > whi)
+                if n_bad:
+                    for c in range(C):
+                        if bad_x < 0 and (xp[j + c] < lo or xp[j + c] > hi):
+                            bad_x = p * R * C + j + c
+                        if bad_w < 0 and (wp[j + c] < wlo or wp[j + c] > whi):
+                            bad_w = p * R * C + j + c
     lw = load_words.ravel()
     bad_in = False
     for i in range(lw.size):
@@ -91,20 +97,22 @@ def _unpack(xs, ws, x, w, R, C, ev_flat, ev_cell, second_order, narrow):
     cells only), add the per-cell events ev_flat (compute range of the flat layout) to ev_cell and
     clear ev_flat for the next call. ``narrow`` as in ``_pack``."""
     P = C + 2
-    for r in range(R):
-        i = (r + 1) * P + 1
-        for p in range(x.shape[0]):
-            xr, xd = xs[p, i:i + C], x[p, r * C:(r + 1) * C]
+    for p in range(x.shape[0]):
+        xsp, wsp, xp, wp = xs[p], ws[p], x[p], w[p]      # 1-D views, as in _pack
+        for r in range(R):
+            i = (r + 1) * P + 1
+            j = r * C
             for c in range(C):
-                xd[c] = np.int64(np.int32(xr[c])) if narrow else np.int64(xr[c])
+                xp[j + c] = np.int64(np.int32(xsp[i + c])) if narrow else np.int64(xsp[i + c])
             if second_order:
-                wr, wd = ws[p, i:i + C], w[p, r * C:(r + 1) * C]
                 for c in range(C):
-                    wd[c] = np.int64(np.int32(wr[c])) if narrow else np.int64(wr[c])
-        er, ed = ev_flat[r * P:r * P + C], ev_cell[r * C:(r + 1) * C]
+                    wp[j + c] = np.int64(np.int32(wsp[i + c])) if narrow else np.int64(wsp[i + c])
+    for r in range(R):
+        i = r * P
+        j = r * C
         for c in range(C):
-            ed[c] += er[c]
-            er[c] = 0
+            ev_cell[j + c] += ev_flat[i + c]
+            ev_flat[i + c] = 0
 
 
 @njit(cache=True, inline="always")
@@ -219,7 +227,8 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
         """Advance ``steps`` steps on the caller's words io = (x, w); the groups are built by
         ``StencilModel`` (geometry, plane plan, coefficient planes, padded buffers, loads, event
         counters, trace). Returns (bad state word, bad w word, bad input word) as ``_pack``, the
-        number of held rows (-1 - i: row i is NaN, no step ran) and the clipped input words.
+        number of held rows (-1 - i: row i is NaN, no step ran), the clipped input words and the
+        sum of the per-step events (clipped words not included, as in ``ev_step``).
 
         ``loads`` = (compute index, input coefficient and words (steps, n_loads, L) of the loaded
         cells, held): with rows in ``held``'s force (n, 3) N (``StencilModel.advance_held``) the
@@ -244,18 +253,18 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
         if holding:                                     # the tick's loaded rows, as the host writes them
             n_loads = gather_rows(force, L, hold_cells, hold_vals)
             if n_loads < 0:
-                return -1, -1, False, n_loads, 0
+                return -1, -1, False, n_loads, 0, 0
             for t in range(n_loads):
                 i = hold_cells[t]
                 load_k[t] = _compute_index(i, P - 2)
                 load_coef[t] = in_coef[i]
                 if quantize_scaled(hold_vals[t], f_scale, frac, s_lo, s_hi, s_bits, rmode, load_words[0, t]) >= 0:
-                    return -1, -1, False, -1 - i, 0
+                    return -1, -1, False, -1 - i, 0, 0
         # the caller's words into the padded buffers (one call per advance: dispatch costs)
         bad_x, bad_w, bad_in = _pack(state_x, state_w, xs, ws, R2 - 2, P - 2, r0, r1, s_lo, s_hi, v_lo, v_hi, narrow,
                                      load_words)
         if bad_x >= 0 or bad_w >= 0 or bad_in:
-            return bad_x, bad_w, bad_in, n_loads, 0     # refused before any step ran
+            return bad_x, bad_w, bad_in, n_loads, 0, 0  # refused before any step ran
         _fill_halo(xs[0], R2 - 2, P - 2, rrule, crule)
         if shaped:                                      # remainders into both step buffers
             _copy_remainders(state_e, es[0], R2 - 2, P - 2, True)
@@ -270,6 +279,7 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
         ev_blk = np.empty(nb, np.int64)
         for b in range(nb):
             ev_blk[b] = 0
+        ev_total = 0
         for k in range(steps):
             cur = k & 1
             x = xs[cur]
@@ -452,6 +462,7 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
             for b in range(nb):
                 n_ev += ev_blk[b]
             ev_step[k] = n_ev
+            ev_total += n_ev
             if trace_every > 0 and (k + 1) % trace_every == 0:        # as fixed.record_trace
                 row = (k + 1) // trace_every - 1
                 if row < trace_u.shape[0]:
@@ -475,7 +486,7 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
                         clipped += steps
             if si_u.shape[0] > 0:
                 si_rows(state_x, state_w, cu, cw, hh, si_u, si_v)
-        return bad_x, bad_w, bad_in, n_loads, clipped
+        return bad_x, bad_w, bad_in, n_loads, clipped, ev_total
 
     return run
 
@@ -618,8 +629,10 @@ class StencilModel:
                       np.zeros(n, np.int64), np.zeros((n, L)))
         none = np.zeros((0, 3))
         self._not_held = (none, self._in_coef, self._hold[3], self._hold[4], 1.0, 0, 0.0, none, none, 1.0, 1.0, 1.0)
-        self._no_trace = (0, *trace_buffers(None, 0, 0, L))
+        self.no_trace = trace_buffers(None, 0, 0, L)    # (cells, x, w) of a call that records nothing
+        self._no_trace = (0, *self.no_trace)
         f = prog.formats          # force words and the SI state of a held tick (advance_held)
+        self._held_shape = (n, L)
         self._held_consts = (float(prog.f_scale), f.state.frac_bits, math.ldexp(prog.u_scale, -f.state.frac_bits),
                              math.ldexp(prog.u_scale, -f.vel.frac_bits), float(prog.h))
 
@@ -771,32 +784,34 @@ class StencilModel:
         return tu, tw
 
     def advance_held(self, state: FixedState, steps: int, force: np.ndarray, force_limit: float,
-                     u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, int, int]:
+                     u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, int, int, int]:
         """Run ``steps`` steps with the forces ``force`` ((n, 3) N, float64, C order) held on its
         non-zero rows, in one kernel call (a haptic tick): the same words and events as ``advance``
         fed ``force_words`` of those rows every step. A force component beyond ``force_limit`` N (the
         input range) saturates its word and counts as an event of its cell in each step; the SI
         state is written into u (m) and v (m/s), (n, 3) each (second-order programs).
 
-        Returns (events per step, loaded rows, clipped words); loaded rows -1 - i when row i holds
-        a NaN (no step ran, the state is unchanged)."""
-        n, L = self.prog.n_cells, self.prog.n_layers
+        Returns (events per step, loaded rows, clipped words, sum of the events per step); loaded
+        rows -1 - i when row i holds a NaN (no step ran, the state is unchanged)."""
+        n, L = self._held_shape
         for name, a in (("force", force), ("u", u), ("v", v)):      # the kernel does not check bounds
-            if a.dtype != np.float64 or a.ndim != 2 or a.shape[0] != n or a.shape[1] < L or not a.flags.c_contiguous:
+            if not ((a.dtype is _F64 or a.dtype == _F64) and a.ndim == 2 and a.shape[0] == n and a.shape[1] >= L
+                    and a.flags.c_contiguous):
                 raise ValueError(f"stencil model: advance_held needs {name} as a C-order float64 ({n}, 3) array, "
                                  f"got {a.dtype} {a.shape}")
         f_scale, frac, lsb_u, lsb_w, h = self._held_consts
         hk, hc, hw, cells, vals = self._hold
         ev = np.zeros(steps, np.int64)
-        bad_x, bad_w, bad_in, n_loads, clipped = self._run(
+        bad_x, bad_w, bad_in, n_loads, clipped, total = self._run(
             steps, self._geom, self._plan, self._coefs, self._bufs, (state.x, state.w, state.e, int(state.steps)),
             (hk, hc, hw, (force, self._in_coef, cells, vals, f_scale, frac, float(force_limit), u, v, lsb_u, lsb_w, h)),
             (ev, state.events_per_cell), self._no_trace)
         if n_loads < 0:
-            return ev, n_loads, 0
-        self._refuse(state, bad_x, bad_w, bad_in)
+            return ev, n_loads, 0, 0
+        if bad_x >= 0 or bad_w >= 0 or bad_in:
+            self._refuse(state, bad_x, bad_w, bad_in)
         state.book(steps, ev)
-        return ev, n_loads, clipped
+        return ev, n_loads, clipped, total
 
     def _refuse(self, state: FixedState, bad_x: int, bad_w: int, bad_in: bool) -> None:
         """ValueError naming the first word a call refused (the kernel ran no step then)."""
