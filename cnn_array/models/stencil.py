@@ -38,6 +38,8 @@ from templates.program import Program, grid_boundary, register_cell
 __all__ = ["BLOCK", "PARALLEL_CELLS", "StencilModel"]
 
 _F64 = np.dtype(np.float64)
+_N_PARTS = 14                       # int64 arrays packed into the kernel's first constant argument
+_HEAD = _N_PARTS + 1 + 4            # its header: the bounds of those parts and of the 3 word parts
 PARALLEL_CELLS = 4096               # nets at least this large split blocks over the machine's cores
 BLOCK = 1024                        # about this many flat words per block: its accumulators stay in L1
 
@@ -223,7 +225,7 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
     narrow = max(s_bits, v_bits) <= 32      # int32 conversions in pack/unpack (see _pack)
 
     @njit(cache=True, parallel=parallel, fastmath={"contract"} if f64 else False)
-    def run(steps, geom, plan, coefs, bufs, io, loads, events, trace):
+    def run(steps, geom, consts, bufs, io, loads, events, trace):
         """Advance ``steps`` steps on the caller's words io = (x, w); the groups are built by
         ``StencilModel`` (geometry, plane plan, coefficient planes, padded buffers, loads, event
         counters, trace). Returns (bad state word, bad w word, bad input word) as ``_pack``, the
@@ -236,8 +238,22 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
         over every step, the clipped words booked as events of their cells, and the SI state
         written into held's (u, v) after the steps; one call per haptic tick."""
         shape, blk, c_lo, c_hi, rrule, crule, r0, r1 = geom
-        pl_start, pl_streamed, pl_row, pl_q, pl_off, pl_value, bn_dst, bn_q, bn_off, bn_row, bn_set, lay_set = plan
-        planes, self_plane, self_const, bias, live_mask, still_k, still_start = coefs
+        L, R2, P = shape
+        # the program's constant arrays, packed in three (``StencilModel._pack_consts``: one
+        # argument each costs the dispatcher about 0.2 us per call)
+        ints, wconst, planes, self_const = consts
+        h = ints[:_HEAD]
+        pl_start, pl_streamed, pl_row = ints[h[0]:h[1]], ints[h[1]:h[2]], ints[h[2]:h[3]]
+        pl_q, pl_off = ints[h[3]:h[4]], ints[h[4]:h[5]]
+        # explicit shapes: a -1 in a reshape makes numba's parallel lowering emit an invalid name
+        nbn = (h[6] - h[5]) // 3
+        bn_dst, bn_q = ints[h[5]:h[6]].reshape((nbn, 3)), ints[h[6]:h[7]].reshape((nbn, 3))
+        bn_off, bn_row = ints[h[7]:h[8]].reshape((nbn, 3)), ints[h[8]:h[9]].reshape((nbn, 3, 3))
+        bn_set, lay_set, live_mask = ints[h[9]:h[10]], ints[h[10]:h[11]], ints[h[11]:h[12]]
+        still_k, still_start = ints[h[12]:h[13]], ints[h[13]:h[14]]
+        pl_value = wconst[h[15]:h[16]]
+        self_plane = wconst[h[16]:h[17]].reshape((L, (h[17] - h[16]) // L))
+        bias = wconst[h[17]:h[18]].reshape((L, (h[18] - h[17]) // L))
         xs, ws, ev_flat, es = bufs
         state_x, state_w, state_e, k_start = io
         load_k, load_coef, load_words, held = loads
@@ -247,7 +263,6 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
         # numba's on-disk cache keys a closure on its cell values but not on decorator flags: the
         # reference makes ``parallel`` a cell, so the serial and parallel variants do not collide
         parallel  # noqa: B018
-        L, R2, P = shape
         n_loads = load_k.size
         holding = force.shape[0] > 0
         if holding:                                     # the tick's loaded rows, as the host writes them
@@ -298,7 +313,7 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
                 for p in range(L):
                     if has_bias:
                         acc[p, :] = bias[p, k0:k0 + n]
-                    elif not lay_set[p]:
+                    elif lay_set[p] == 0:
                         acc[p, :] = 0
                 # bundles: 3 source words (layer, offset) feed 3 destination layers, 9 planes in
                 # one pass: each source word is loaded once for three taps and each accumulator
@@ -319,7 +334,7 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
                     c20 = planes[bn_row[u, 2, 0], k0:k0 + n]
                     c21 = planes[bn_row[u, 2, 1], k0:k0 + n]
                     c22 = planes[bn_row[u, 2, 2], k0:k0 + n]
-                    if bn_set[u] and not has_bias:
+                    if bn_set[u] != 0 and not has_bias:
                         # the first bundle into these layers sets their accumulators (no zeroing pass)
                         for t in range(n):
                             y0 = _out(word(x0[t]), one, kind)
@@ -616,10 +631,7 @@ class StencilModel:
         self._run = _kernel(self.dp, self.f64, self.layout, self.parallel)
         # the kernel's argument groups that do not change between calls
         self._geom = (self.shape, self.block, self.span[0], self.span[1], self.rrule, self.crule, *self.rows_run)
-        self._plan = (self.pl_start, self.pl_streamed, self.pl_row, self.pl_q, self.pl_off, self.pl_value, self.bn_dst,
-                      self.bn_q, self.bn_off, self.bn_row, self.bn_set, self.lay_set)
-        self._coefs = (self.planes, self.self_plane, self.self_const, self.bias, self.live_mask, self.still_k,
-                       self.still_start)
+        self._consts = self._pack_consts()
         self._bufs = (self._xs, self._ws, self._ev_flat, self._es)
         # held loads (advance_held): gather buffers for every cell; ``advance`` passes empty ones
         n = prog.n_cells
@@ -635,6 +647,20 @@ class StencilModel:
         self._held_shape = (n, L)
         self._held_consts = (float(prog.f_scale), f.state.frac_bits, math.ldexp(prog.u_scale, -f.state.frac_bits),
                              math.ldexp(prog.u_scale, -f.vel.frac_bits), float(prog.h))
+
+    def _pack_consts(self) -> tuple:
+        """The kernel's constant arrays in three: int64 parts (a header of _HEAD offsets: the
+        bounds of the _N_PARTS plan, bundle, mask and still-cell arrays that follow it, then the
+        bounds of the three parts of the word array), the words (register taps, self and bias
+        planes) and the coefficient planes."""
+        ints = [self.pl_start, self.pl_streamed, self.pl_row, self.pl_q, self.pl_off, self.bn_dst, self.bn_q,
+                self.bn_off, self.bn_row, self.bn_set, self.lay_set, self.live_mask, self.still_k, self.still_start]
+        words = [self.pl_value, self.self_plane, self.bias]
+        assert len(ints) == _N_PARTS
+        head = np.concatenate([np.cumsum([0] + [a.size for a in ints]) + _HEAD, np.cumsum([0] + [a.size for a in words])])
+        packed = np.concatenate([head] + [np.asarray(a, np.int64).ravel() for a in ints]).astype(np.int64)
+        wconst = np.concatenate([np.asarray(a).ravel() for a in words]).astype(self.pl_value.dtype)
+        return packed, wconst, self.planes, self.self_const
 
     @staticmethod
     def _taps(prog: Program, P: int) -> list[tuple]:
@@ -776,7 +802,7 @@ class StencilModel:
         # allocation or page faults per call), checks every word, runs the steps and unpacks
         ev = np.zeros(steps, np.int64)
         bad = self._run(
-            steps, self._geom, self._plan, self._coefs, self._bufs, (state.x, state.w, state.e, int(state.steps)),
+            steps, self._geom, self._consts, self._bufs, (state.x, state.w, state.e, int(state.steps)),
             (load_k, load_coef, lw, self._not_held),
             (ev, state.events_per_cell), (int(trace_every), (tc // C + 1) * P + tc % C + 1 if tc.size else tc, tu, tw))
         self._refuse(state, *bad[:3])
@@ -803,7 +829,7 @@ class StencilModel:
         hk, hc, hw, cells, vals = self._hold
         ev = np.zeros(steps, np.int64)
         bad_x, bad_w, bad_in, n_loads, clipped, total = self._run(
-            steps, self._geom, self._plan, self._coefs, self._bufs, (state.x, state.w, state.e, int(state.steps)),
+            steps, self._geom, self._consts, self._bufs, (state.x, state.w, state.e, int(state.steps)),
             (hk, hc, hw, (force, self._in_coef, cells, vals, f_scale, frac, float(force_limit), u, v, lsb_u, lsb_w, h)),
             (ev, state.events_per_cell), self._no_trace)
         if n_loads < 0:
