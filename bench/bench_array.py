@@ -10,7 +10,9 @@ streaming bandwidth (a numba copy over buffers as large as the step's working se
 fits a cache is timed at that cache's speed; a 64 MB copy is reported beside it for DRAM) and the
 multiply-accumulate peak (float64 DGEMM through numpy's BLAS, 512 x 512, which runs close to the
 FMA units' peak). The fraction of the limit is the roofline time max(bytes / bandwidth, MACs /
-peak) over the measured step time.
+peak) over the measured step time. Beside them, how the threads scale on an FMA-bound and on a
+latency-bound loop: on a host whose vCPUs are hyperthreads of one core the first is about 1, and
+the step (bound by arithmetic) cannot scale with the threads either (docs/performance.md).
 """
 from __future__ import annotations
 
@@ -42,6 +44,45 @@ def bandwidth(nbytes: int, threads: int) -> float:
     finally:
         numba.set_num_threads(old)
     return 2 * a.nbytes / t
+
+
+@njit(cache=True, parallel=True, fastmath={"contract"})
+def _fma_rows(a, b, c, reps):
+    for t in prange(a.shape[0]):            # one row per thread: a vectorised multiply-add over L1
+        x, y, z = a[t], b[t], c[t]
+        for _ in range(reps):
+            for i in range(x.size):
+                z[i] = z[i] * 0.999 + x[i] * y[i]
+
+
+@njit(cache=True, parallel=True)
+def _chain_rows(out, reps):
+    for t in prange(out.size):              # one row per thread: a chain of dependent adds
+        s = 0.0
+        for r in range(reps):
+            s = s * 0.999999 + r
+        out[t] = s
+
+
+def thread_scaling(threads: int, quick: bool) -> tuple[float, float]:
+    """How much faster ``threads`` rows of work run on ``threads`` threads than on one: (an
+    FMA-throughput-bound loop, a latency-bound loop). Independent cores give about ``threads``
+    for both; hyperthreads of one core give about 1 for the first (they share its FMA units) and
+    about ``threads`` for the second."""
+    a = np.random.default_rng(1).random((threads, 1024))
+    b, c = a.copy(), np.zeros_like(a)
+    out = np.zeros(threads)
+    reps = 5000 if quick else 40000
+    old = numba.get_num_threads()
+    times = {}
+    try:
+        for th in (1, threads):
+            numba.set_num_threads(th)
+            times[th] = (median_time(lambda: _fma_rows(a, b, c, reps), repeat=5),
+                         median_time(lambda: _chain_rows(out, reps * 256), repeat=5))
+    finally:
+        numba.set_num_threads(old)
+    return times[1][0] / times[threads][0], times[1][1] / times[threads][1]
 
 
 def mac_peak(quick: bool) -> float:
@@ -107,6 +148,10 @@ def run(quick: bool = False) -> Results:
     peak = mac_peak(quick)
     res.add("limit.mac_per_s", peak, "MAC/s", f"float64 DGEMM, {cores} threads")
     res.add("limit.dram_bandwidth_Bps", bandwidth(64 << 20, cores), "B/s", f"64 MB copy, {cores} threads")
+    fma_x, chain_x = thread_scaling(cores, quick)
+    res.add("limit.fma_thread_scaling", fma_x, "x", f"an FMA-bound loop on {cores} threads over 1 (about 1: the "
+            "threads share one core's arithmetic, as hyperthreads do)")
+    res.add("limit.latency_thread_scaling", chain_x, "x", f"a dependent-add loop on {cores} threads over 1")
     sc = load_scene("fig3-ellipsoid")
     cases = [("400", make_program(build_template(sc), sc))]
     cases.append(("128x128x3", _deformation_case(48, 48)[1] if quick else _deformation_case(128, 128)[1]))

@@ -8,7 +8,7 @@ over the tick on the cells whose rows are non-zero (the contact cell: it may mov
 In fixed point the force is quantized into input words as ``Program.force_words`` does, so a run
 through the bridge is bit-identical to the fixed level fed the same forces. Grid programs (every
 shipped scene) run on the stencil back end, where the whole tick is one compiled call
-(``Driver.advance_held``: gather, force words, steps, clipped words, SI state; 61 us per tick on
+(``Driver.advance_held``: gather, force words, steps, clipped words, SI state; 53 us per tick on
 fig3-ellipsoid, docs/performance.md); general meshes on the CSR back end and the float level
 gather a held ``Loads`` schedule and run ``Driver.advance``.
 

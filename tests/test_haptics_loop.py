@@ -68,6 +68,39 @@ def test_contact_records_and_force_direction():
     assert r.contact_displacement[-1, 2] < -1e-3
 
 
+def test_records_follow_the_tick_semantics_tick_by_tick():
+    """Recomputed per tick in plain Python from the definitions (docs/haptics.md, one tick): the
+    stylus reading, its backward-difference velocity, the coupling force on the contact cell from
+    the previous state, and the energy (work of the held output on the true stylus motion)."""
+    states = []
+
+    class Keep(Recorder):
+        def step(self, force, dt):
+            st_ = super().step(force, dt)
+            states.append((st_.u.copy(), st_.v.copy()))
+            return st_
+
+    model, traj, c = Keep(_net()), _push(), VirtualCoupling(300.0, 0.1)
+    r = ServoLoop(model, OMNI, traj, c, normals=UP).run_simulated(300)
+    rest = model.rest_positions()
+    true = traj.position(np.arange(300) * T)
+    res = OMNI.encoder_resolution_m
+    work, prev_u, prev_v = 0.0, np.zeros_like(rest), np.zeros_like(rest)
+    for k in range(300):
+        xq = np.array([round(float(a) / res) * res for a in true[k]])
+        assert np.allclose(r.stylus[k], xq, rtol=0, atol=1e-12)
+        v_s = np.zeros(3) if k == 0 else (r.stylus[k] - r.stylus[k - 1]) / T
+        i = r.contact[k]
+        if i >= 0:
+            want = 300.0 * (r.stylus[k] - (rest[i] + prev_u[i])) + 0.1 * (v_s - prev_v[i])
+            assert np.array_equal(r.coupling_force[k], want)
+        if k:
+            work += float(np.dot(r.force[k - 1], true[k] - true[k - 1]))
+        assert r.energy[k] == pytest.approx(work, rel=1e-12, abs=1e-18)
+        prev_u, prev_v = states[k]
+    assert (r.contact >= 0).sum() > 100
+
+
 def test_late_ticks_hold_the_last_force_and_are_counted():
     slow = {150, 151, 220, 300}
     model = Recorder(_net(), slow_ticks=slow, delay_s=3e-3)
