@@ -227,8 +227,8 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
     @njit(cache=True, parallel=parallel, fastmath={"contract"} if f64 else False)
     def run(steps, geom, consts, bufs, io, loads, events, trace):
         """Advance ``steps`` steps on the caller's words io = (x, w); the groups are built by
-        ``StencilModel`` (geometry, plane plan, coefficient planes, padded buffers, loads, event
-        counters, trace). Returns (bad state word, bad w word, bad input word) as ``_pack``, the
+        ``StencilModel`` (geometry, the packed constants: plane plan, masks and coefficient planes,
+        padded buffers, loads, event counters, trace). Returns (bad state word, bad w word, bad input word) as ``_pack``, the
         number of held rows (-1 - i: row i is NaN, no step ran), the clipped input words and the
         sum of the per-step events (clipped words not included, as in ``ev_step``).
 
