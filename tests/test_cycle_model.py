@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
+import signal
 import subprocess
 
 import numpy as np
@@ -289,7 +290,13 @@ def test_vcd_is_well_formed_and_shows_the_run(tmp_path):
                 final[(layer, cell)] = _signed(_value_at(changes[names[f"{pe}.wb_u"]], t), 64)
     assert n_wb == steps * L * live
     assert all(st.x[p, i] == v for (p, i), v in final.items()) and len(final) == L * live
-    vcdvcd = pytest.importorskip("vcdvcd")                              # an independent reader
+    # an independent reader. Importing it sets SIGPIPE to its default action for the whole process
+    # (vcdvcd's own "handle broken pipes" line): any later write to a closed pipe in this test run
+    # (a sweep's dead worker, tests/test_studies.py) would then kill pytest. Python's disposition
+    # (ignore, raise BrokenPipeError) is put back.
+    pipe = signal.getsignal(signal.SIGPIPE)
+    vcdvcd = pytest.importorskip("vcdvcd")
+    signal.signal(signal.SIGPIPE, pipe)
     v = vcdvcd.VCDVCD(str(path))
     clk = v["chip.clk"].tv
     assert sum(1 for _, x in clk if x == "1") == tr["total"].sum()
