@@ -71,20 +71,7 @@ class Device:
         single = f.ndim == 1
         if single and f.shape == (3,):
             return self._clamp_one(f)
-        rows = f.reshape(-1, 3)
-        finite = np.all(np.isfinite(rows), axis=1)
-        rows = np.where(finite[:, None], rows, 0.0)
-        norm = np.sqrt(np.einsum("ij,ij->i", rows, rows))
-        over = norm > self.max_force_N
-        scale = np.where(over, self.max_force_N / np.where(over, norm, 1.0), 1.0)
-        res = self.force_resolution_N
-        q = np.trunc(rows * scale[:, None] / res) * res
-        # Floating rounding can leave a scaled vector an ulp above the limit; step such rows one LSB
-        # toward zero on every axis (stays on the grid, lowers the norm by far more than an ulp).
-        still = np.einsum("ij,ij->i", q, q) > self.max_force_N ** 2
-        if np.any(still):
-            q[still] -= np.sign(q[still]) * res
-        was = over | ~finite
+        q, was = _clamp_rows(np.ascontiguousarray(f.reshape(-1, 3)), self.max_force_N, self.force_resolution_N)
         return (q[0], bool(was[0])) if single else (q, was)
 
     def _clamp_one(self, f: np.ndarray, sign: float = 1.0) -> tuple[np.ndarray, bool]:
@@ -132,6 +119,16 @@ def _clamp_vector(f, sign, fmax, res):
         qz -= math.copysign(res, qz) if qz else 0.0
     q[0], q[1], q[2] = qx, qy, qz
     return q, over
+
+
+@njit(cache=True)
+def _clamp_rows(rows, fmax, res):
+    """``_clamp_vector`` of every row of ``rows`` (m, 3): (q (m, 3), clamped (m,))."""
+    q = np.empty_like(rows)
+    was = np.empty(rows.shape[0], np.bool_)
+    for i in range(rows.shape[0]):
+        q[i], was[i] = _clamp_vector(rows[i], 1.0, fmax, res)
+    return q, was
 
 
 def available_devices() -> list[str]:

@@ -119,8 +119,7 @@ class FixedLevel(Level):
         tc, tu, tw = eng.no_trace
         if rows < 0:
             return Trace(0, _NO_ROWS, tu, tw, tc, ev[:0], event_total=0), rows, 0
-        if "rounds" in state.extra:
-            self._count_rounds(state, steps)
+        self._count_rounds(state, steps)
         state.steps += steps
         return Trace(steps, _NO_ROWS, tu, tw, tc, ev, event_total=total), rows, clipped
 
