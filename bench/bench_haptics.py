@@ -10,6 +10,8 @@ modelled tick on each digital chip, and the largest ellipsoid net each chip fits
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from .common import Results, cpu_hog, median_time
@@ -116,27 +118,49 @@ def run(quick: bool = False) -> Results:
 
 
 def _largest_host_net(res: Results, quick: bool) -> None:
-    """The largest side x side ellipsoid net (the scene's object, refined; h stable, so steps per
-    tick grow with the side squared) whose fixed-point tick (``model.step`` over 1 ms simulated, a
-    held force on one cell) has its p99 under 1 ms on this host; sides in steps of 10."""
-    import time
+    """The largest side x side ellipsoid net (the scene's object refined: ``EllipsoidFamily``, its
+    pole holes and fixed cap kept, h stable, so the steps per tick grow with the side) whose
+    fixed-point tick (``model.step`` over 1 ms simulated, a held force on one cell of the free rim)
+    has its p99 under 1 ms on this host, on one thread or (nets of 4096 cells or more) split over
+    the cores, whichever is faster: sides in steps of 10, then bisected to one side."""
+    from cnn_array.models.stencil import PARALLEL_CELLS
     fam = EllipsoidFamily()
-    best, ticks = 0, 50 if quick else 200
-    for side in range(20, 201, 10):
-        m = fam.model(side)
+    ticks = 50 if quick else 200
+    how = {}
+
+    def p99_of(m: ChipDeformationModel, side: int) -> float:
         f = np.zeros((m.prog.n_cells, 3))
         f[m.prog.n_cells - side // 2] = (0.0, 0.0, -0.01)
         for _ in range(3):
             m.step(f, T)
-        times = []
-        for _ in range(ticks):
+        times = np.empty(ticks)
+        for k in range(ticks):
             t0 = time.perf_counter()
             m.step(f, T)
-            times.append(time.perf_counter() - t0)
-        p99 = float(np.percentile(times, 99))
-        res.add(f"host_tick_p99_s.{side}x{side}", p99, "s", f"{m.steps_for(T)} chip steps per tick, "
-                f"{m.saturation_events} saturation events")
-        if p99 >= T:
+            times[k] = time.perf_counter() - t0
+        return float(np.percentile(times, 99))
+
+    def under_budget(side: int) -> bool:
+        threads = ("one", "auto") if side * side >= PARALLEL_CELLS else ("one",)
+        p99 = {}
+        for th in threads:
+            m = fam.model(side, threads=th)
+            p99[th] = p99_of(m, side)
+            tag = "" if th == "one" else ".pool"
+            res.add(f"host_tick_p99_s.{side}x{side}{tag}", p99[th], "s", f"{m.steps_for(T)} chip steps per tick, "
+                    f"{'one thread' if th == 'one' else 'split over the cores'}, {m.saturation_events} saturation events")
+        best = min(p99, key=p99.get)
+        how[side] = "one thread" if best == "one" else "split over the cores"
+        return p99[best] < T
+
+    best, over = 0, None
+    for side in range(20, 201, 10):
+        if not under_budget(side):
+            over = side
             break
         best = side
-    res.add("largest_net_cells_1khz", best * best, "", f"{best} x {best}: p99 tick under 1 ms (target >= 10000)")
+    while over is not None and over - best > 1:
+        mid = (best + over) // 2
+        best, over = (mid, over) if under_budget(mid) else (best, mid)
+    res.add("largest_net_cells_1khz", best * best, "", f"{best} x {best}, {how.get(best, '-')}: p99 tick under 1 ms "
+            "(target >= 10000)")

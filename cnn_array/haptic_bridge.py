@@ -62,7 +62,7 @@ from haptics.interface import ModelState
 from haptics.latency import ChipTiming, NetSizeResult, largest_net
 from haptics.passivity import check_passivity
 from haptics.trajectories import ProfileTrajectory, Segment
-from templates.nets import ellipsoid
+from templates.nets import ellipsoid, ring_angles
 from templates.program import Program, program
 from templates.template import Template, assemble
 
@@ -90,6 +90,9 @@ class ChipDeformationModel:
         faces: optional (m, 3) triangles (CCW from outside) for the loop's contact query.
         backend: the fixed level's back end (``cnn_array.levels.fixed``: auto, csr, stencil); the
             results are the same words, csr compiles once for every word length.
+        threads: the fixed level's ``threads``: ``"auto"`` splits nets of 4096 cells or more over
+            the cores, ``"one"`` runs every tick on the calling thread (same words; a tighter tail
+            on a shared host, a slower median: docs/haptics.md).
 
     ``step(force, dt)`` advances exactly ``dt / h`` chip steps (dt must be a whole multiple of the
     program's h) with ``force`` ((n, 3) N) held on its non-zero rows, through the run driver (one
@@ -100,7 +103,7 @@ class ChipDeformationModel:
     """
 
     def __init__(self, prog: Program, rest: np.ndarray, arithmetic: str = "fixed",
-                 faces: np.ndarray | None = None, backend: str = "auto") -> None:
+                 faces: np.ndarray | None = None, backend: str = "auto", threads: str = "auto") -> None:
         if prog.kind != "second_order":
             raise ValueError(f"ChipDeformationModel: needs a second-order (deformation) program, got {prog.kind!r}")
         if arithmetic not in ARITHMETICS:
@@ -120,7 +123,8 @@ class ChipDeformationModel:
         self._steps_of: dict[float, int] = {}
         self._held_n = -1                    # loaded cells of the schedule ``_held`` (step)
         self._held: Loads | None = None
-        self.level = levels.get(arithmetic, backend=backend) if arithmetic == "fixed" else levels.get(arithmetic)
+        self.level = levels.get(arithmetic, backend=backend, threads=threads) if arithmetic == "fixed" \
+            else levels.get(arithmetic)
         self._problem = program_problem(prog, name="haptic model")
         if arithmetic == "fixed":
             f = prog.formats
@@ -136,7 +140,7 @@ class ChipDeformationModel:
     @classmethod
     def from_scene(cls, scene: Scene | str | None = None, chip: str | None = None, arithmetic: str = "fixed",
                    f_max_N: float | None = None, force_unstable: bool = False,
-                   backend: str = "auto") -> ChipDeformationModel:
+                   backend: str = "auto", threads: str = "auto") -> ChipDeformationModel:
         """Model of a deformation scene (shipped name, path, ``Scene``, or None for fig3-ellipsoid) on
         ``chip`` (default: the scene's). ``f_max_N`` sets the force the program represents at half
         range (default: the scene's loads, as ``cnnchip run``); the displacement range is then f_max_N
@@ -159,7 +163,7 @@ class ChipDeformationModel:
                 raise ValueError(f"ChipDeformationModel.from_scene: f_max_N must be a force > 0 N, got {f_max_N!r}")
             prog = program(tmpl, prog.formats, sc.dt, sc.integrator, u_max=_contact_compliance(sc, tmpl, prog) * f_max_N,
                            f_max=f_max_N)
-        model = cls(prog, tmpl.rest, arithmetic, tmpl.faces, backend)
+        model = cls(prog, tmpl.rest, arithmetic, tmpl.faces, backend, threads)
         model.scene = sc
         model.template = tmpl
         return model
@@ -336,10 +340,16 @@ class NetPoint:
 
 
 class EllipsoidFamily:
-    """Ellipsoid nets of growing size with a scene's material, operator, integrator and fixed cap.
+    """The scene's ellipsoid refined: nets of growing size with its material, operator, integrator,
+    pole holes and fixed cap.
 
-    Side s has rows = cols = s, the scene's semi-axes, and its first ``max(1, round(f s))`` rings
-    fixed (f = the scene's fixed fraction of rings). Templates and stable bounds are cached.
+    Side s has rows = cols = s, the scene's semi-axes and the polar radius of its pole holes (its
+    ``pole_angle``, or pi / (2 rows) of its cell-centred rings; ``templates.nets.ellipsoid``), so
+    every side is the same object; the scene's size is the scene's net itself. Fixed: the rings at
+    polar angles up to the largest of the scene's fixed cells (at least one ring), the same cap.
+    Refined so, the polar rings shrink as 1 / side like every other cell and the stable step falls
+    as 1 / side; the cell-centred generator's holes would shrink too, its polar rings as 1 / side^2
+    (docs/haptics.md). Templates and stable bounds are cached.
     """
 
     def __init__(self, scene: Scene | str | None = None, rate_hz: float = 1000.0) -> None:
@@ -351,7 +361,11 @@ class EllipsoidFamily:
         self.scene = sc
         self.rate_hz = float(rate_hz)
         self.semi_axes = tuple(float(a) for a in net.params["semi_axes"])
-        self.fixed_fraction = sc.fixed.size / net.V.shape[0]
+        rows = net.grid[0]
+        self.pole_angle = float(net.params.get("pole_angle", math.pi / (2 * rows)))
+        # polar angle of each scene cell's ring (its row), of the last fixed ring: the cap
+        theta = ring_angles(rows, net.params.get("pole_angle"))
+        self.cap_angle = float(theta[sc.fixed // net.grid[1]].max(initial=theta[0]))
         self.scene_steps = int(round(1.0 / (self.rate_hz * sc.dt)))
         if abs(self.scene_steps * sc.dt * self.rate_hz - 1.0) > 1e-9:
             raise ValueError(f"{sc.source}: dt = {sc.dt} s does not divide the {1e3 / self.rate_hz:g} ms tick")
@@ -359,8 +373,11 @@ class EllipsoidFamily:
     @cache
     def template(self, side: int) -> Template:
         """Template of the side x side net."""
-        net = ellipsoid(side, side, self.semi_axes)
-        rings = max(1, int(round(self.fixed_fraction * side)))
+        net = self.scene.net
+        if net.grid != (side, side):
+            net = ellipsoid(side, side, self.semi_axes, pole_angle=self.pole_angle)
+        theta = ring_angles(side, net.params.get("pole_angle"))
+        rings = max(1, int(np.count_nonzero(theta <= self.cap_angle * (1 + 1e-12))))
         return assemble(net, self.scene.material, self.scene.operator, fixed=np.arange(rings * side))
 
     @cache
@@ -383,11 +400,13 @@ class EllipsoidFamily:
         chip = load_chip(chip_name)
         return program(self.template(side), chip.formats, 1.0 / (self.rate_hz * steps), self.scene.integrator)
 
-    def model(self, side: int, chip_name: str = "falcon-fpga", h_policy: str = "stable") -> ChipDeformationModel:
+    def model(self, side: int, chip_name: str = "falcon-fpga", h_policy: str = "stable",
+              threads: str = "auto") -> ChipDeformationModel:
         """The fixed-point model of the side x side net at ``h_policy``'s steps per tick: what the
-        host emulator runs for one tick of that net."""
+        host emulator runs for one tick of that net (``threads`` as ``ChipDeformationModel``'s)."""
         t = self.template(side)
-        return ChipDeformationModel(self._program(side, chip_name, self.steps(side, h_policy)), t.rest, "fixed", t.faces)
+        return ChipDeformationModel(self._program(side, chip_name, self.steps(side, h_policy)), t.rest, "fixed", t.faces,
+                                    threads=threads)
 
     def point(self, side: int, chip_name: str, h_policy: str = "stable", readback: str = "state") -> NetPoint:
         """Timing of one tick on the side x side net (one contact cell)."""

@@ -7,8 +7,8 @@ That locality is what lets a net run cell-for-vertex on an M x N chip (docs/oper
 
 Generators (all validated by :func:`templates.validate.validate_net`):
 
-- :func:`ellipsoid` -- latitude/longitude grid, rows at cell-centred polar angles, two small open
-  pole holes (traction-free boundaries), columns wrap;
+- :func:`ellipsoid` -- latitude/longitude grid, rows at cell-centred polar angles (or evenly between
+  holes of a given polar radius), two small open pole holes (traction-free boundaries), columns wrap;
 - :func:`shoe` -- a boot-like tube (toe cap, flat sole, rounded heel, ankle shaft), columns wrap
   around the cross-section, rows run from the toe tip to the ankle; open collar or capped ankle;
 - :func:`plane` -- a rectangular patch split into right triangles, optionally jittered.
@@ -25,7 +25,7 @@ import numpy as np
 
 from templates.validate import validate_net
 
-__all__ = ["boundary_vertices", "ellipsoid", "grid_offset", "neighbour_table", "Net", "plane", "shoe"]
+__all__ = ["boundary_vertices", "ellipsoid", "grid_offset", "neighbour_table", "Net", "plane", "ring_angles", "shoe"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,7 +100,15 @@ def _positive(what: str, **values: float) -> None:
             raise ValueError(f"{what}: {k} = {v!r} must be a positive finite length in metres")
 
 
-def ellipsoid(rows: int = 20, cols: int = 20, semi_axes: tuple[float, float, float] = (0.05, 0.04, 0.03)) -> Net:
+def ring_angles(rows: int, pole_angle: float | None = None) -> np.ndarray:
+    """Polar angles (rad) of the ``rows`` latitude rings of :func:`ellipsoid` (row r is ring r)."""
+    if pole_angle is None:
+        return np.pi * (np.arange(rows) + 0.5) / rows
+    return pole_angle + (np.pi - 2.0 * pole_angle) * np.arange(rows) / (rows - 1)
+
+
+def ellipsoid(rows: int = 20, cols: int = 20, semi_axes: tuple[float, float, float] = (0.05, 0.04, 0.03),
+              pole_angle: float | None = None) -> Net:
     """Latitude/longitude grid net on the ellipsoid x^2/a^2 + y^2/b^2 + z^2/c^2 = 1 (metres).
 
     Row r is the latitude ring at polar angle theta_r = pi (r + 1/2) / rows (cell-centred, so no
@@ -110,19 +118,33 @@ def ellipsoid(rows: int = 20, cols: int = 20, semi_axes: tuple[float, float, flo
     boundaries (a fan to a pole vertex would join one cell to all ``cols`` columns, and closing the
     hole with triangles among ring vertices needs edges between columns two or more apart).
     The paper's Fig. 3 object is rows = cols = 20 (400 points). Triangles are CCW from outside.
+
+    ``pole_angle`` (rad, 0 < pole_angle < pi/2) fixes the holes instead: the rings then run evenly
+    from theta_0 = pole_angle to pi - pole_angle, theta_r = theta_0 + (pi - 2 theta_0) r / (rows - 1),
+    so nets of any size are the same object (two holes of that polar radius) refined; None keeps the
+    cell-centred rings, whose holes shrink as the rows grow (pole_angle = pi / (2 rows) gives the
+    same rings up to rounding). docs/operators.md says what each choice does to the stable step.
     """
     _check_size("ellipsoid", rows, cols, 2, 3)
     a, b, c = (float(x) for x in semi_axes)
     _positive("ellipsoid", a=a, b=b, c=c)
-    theta = np.pi * (np.arange(rows) + 0.5) / rows
+    if pole_angle is not None:
+        pole_angle = float(pole_angle)
+        if not (np.isfinite(pole_angle) and 0.0 < pole_angle < np.pi / 2):
+            raise ValueError(f"ellipsoid: pole_angle = {pole_angle!r} rad must lie in (0, pi/2): the polar "
+                             "radius of the two pole holes (or leave it out for cell-centred rings)")
+    theta = ring_angles(rows, pole_angle)
     phi = 2 * np.pi * np.arange(cols) / cols
     th, ph = np.meshgrid(theta, phi, indexing="ij")
     V = np.stack([a * np.sin(th) * np.cos(ph), b * np.sin(th) * np.sin(ph), c * np.cos(th)], -1).reshape(-1, 3)
     F = _grid_faces(rows, cols, wrap=True, flip=False)
-    where = f"ellipsoid({rows}, {cols}, semi_axes={(a, b, c)})"
+    hole = "" if pole_angle is None else f", pole_angle={pole_angle!r}"
+    where = f"ellipsoid({rows}, {cols}, semi_axes={(a, b, c)}{hole})"
     validate_net(V, F, where)
-    return Net(V, F, (rows, cols), True, "ellipsoid", {"generator": "ellipsoid", "rows": int(rows),
-               "cols": int(cols), "semi_axes": [a, b, c]})
+    params = {"generator": "ellipsoid", "rows": int(rows), "cols": int(cols), "semi_axes": [a, b, c]}
+    if pole_angle is not None:                  # the parameters remake the net: recorded when given
+        params["pole_angle"] = pole_angle
+    return Net(V, F, (rows, cols), True, "ellipsoid", params)
 
 
 # Shoe shape in normalised units (rescaled to the requested bounding box at the end).

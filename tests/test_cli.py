@@ -5,6 +5,7 @@ import json
 
 import h5py
 import numpy as np
+import pytest
 
 from cnn_array.cli import main
 
@@ -47,6 +48,21 @@ def test_bad_scene_is_one_line_exit_2(tmp_path, capsys):
     assert main(["run", str(bad), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bad.yaml" in err[0] and "E" in err[0]
+
+
+def test_scene_pole_angle_is_passed_to_the_generator_and_checked(tmp_path, capsys):
+    from cnn_array.scene import load_scene
+    body = ("name: x\nmesh: {{generator: ellipsoid, rows: 12, cols: 12, pole_angle: {}}}\nmaterial: {{E: 1.0e+4, "
+            "nu: 0.3, thickness: 0.002, areal_density: 2}}\nfixed: {{rows: [0]}}\ndt: 1e-4\nduration: 0.01\n")
+    good = tmp_path / "holes.yaml"
+    good.write_text(body.format(0.3))
+    net = load_scene(good).net
+    assert net.params["pole_angle"] == 0.3 and np.arccos(net.V[0, 2] / 0.03) == pytest.approx(0.3, rel=1e-12)
+    bad = tmp_path / "bad_holes.yaml"
+    bad.write_text(body.format(2.0))
+    assert main(["run", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bad_holes.yaml" in err[0] and "pole_angle" in err[0] and "(0, pi/2)" in err[0]
 
 
 def test_unknown_field_and_unstable_dt_refused(tmp_path, capsys):

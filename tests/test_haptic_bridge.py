@@ -363,6 +363,28 @@ def test_net_scaling_reproduces_the_scene_and_keeps_h_stable(fixed_model):
     assert lat(best) <= T < lat(best + 1)
 
 
+def test_net_family_refines_the_scene_object_and_its_step_falls_as_one_over_side():
+    # the family keeps the scene's pole holes and fixed cap: side 20 is the scene's own net, larger
+    # sides have their rims at the same polar angle and fix the rings up to the same angle; refined
+    # so, the smallest cells shrink as 1 / side and the stable step with them (a CFL bound: the top
+    # mode of an explicit membrane scales as wave speed / smallest cell), not as 1 / side^2
+    sc = load_scene("fig3-ellipsoid")
+    fam = EllipsoidFamily(sc)
+    assert fam.template(20).rest.tobytes() == sc.net.V.tobytes()
+    assert np.array_equal(np.flatnonzero(fam.template(20).fixed), sc.fixed)
+    c = sc.net.params["semi_axes"][2]
+    theta_cap = math.pi * 1.5 / 20                      # ring 1 of the scene's cell-centred rings
+    for side in (40, 80):
+        t = fam.template(side)
+        theta = np.arccos(t.rest[:, 2].reshape(side, side)[:, 0] / c)
+        assert theta[0] == pytest.approx(math.pi / 40, rel=1e-9) and theta[-1] == pytest.approx(math.pi * 39 / 40, rel=1e-9)
+        rings = np.flatnonzero(t.fixed.reshape(side, side).all(axis=1))
+        assert t.fixed.sum() == rings.size * side and np.array_equal(rings, np.arange(rings.size))
+        assert theta[rings[-1]] <= theta_cap * (1 + 1e-9) < theta[rings[-1] + 1]
+    r = fam.h_stable(40) / fam.h_stable(80)
+    assert 1.6 < r < 2.4, f"h_stable(40) / h_stable(80) = {r}"
+
+
 def test_vertex_normals_point_outward(fixed_model):
     P = fixed_model.rest_positions()
     n = vertex_normals(P, fixed_model.faces)

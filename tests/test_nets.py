@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from templates.meshfile import load_mesh
-from templates.nets import Net, boundary_vertices, ellipsoid, grid_offset, neighbour_table, plane, shoe
+from templates.nets import Net, boundary_vertices, ellipsoid, grid_offset, neighbour_table, plane, ring_angles, shoe
 from templates.validate import validate_net
 
 BAD = Path(__file__).parent / "data" / "bad_meshes"
@@ -109,6 +109,41 @@ def test_ellipsoid_area_converges_to_sphere_minus_pole_caps() -> None:
         errs.append(abs(area - 4 * np.pi * np.cos(np.pi / (2 * k))) / (4 * np.pi))
     assert errs[-1] < 1e-3
     assert np.log2(errs[0] / errs[1]) > 1.8 and np.log2(errs[1] / errs[2]) > 1.8   # O(h^2)
+
+
+def test_ellipsoid_with_fixed_pole_holes_refines_one_object() -> None:
+    # pole_angle fixed: the rims sit at polar angles theta_0 and pi - theta_0 at every size, the rings
+    # are evenly spaced between them, and the area converges to the sphere's minus the two caps of
+    # half-angle theta_0, 4 pi cos(theta_0), at O(h^2)
+    th0 = 0.2
+    errs = []
+    for k in (10, 20, 40, 80):
+        net = ellipsoid(k, k, (1.0, 1.0, 1.0), pole_angle=th0)
+        z = net.V[:, 2].reshape(k, k)
+        theta = np.arccos(np.clip(z[:, 0], -1, 1))
+        assert theta[0] == pytest.approx(th0, abs=1e-7) and theta[-1] == pytest.approx(np.pi - th0, abs=1e-7)
+        assert np.allclose(np.diff(theta), (np.pi - 2 * th0) / (k - 1), atol=1e-7)
+        assert np.ptp(z, axis=1).max() < 1e-15                      # each row is one latitude ring
+        P = net.V[net.F]
+        area = 0.5 * np.linalg.norm(np.cross(P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]), axis=1).sum()
+        errs.append(abs(area - 4 * np.pi * np.cos(th0)) / (4 * np.pi))
+        assert ellipsoid(**{k_: v for k_, v in net.params.items() if k_ != "generator"}).mesh_hash() == net.mesh_hash()
+    assert errs[-1] < 1e-3
+    assert all(np.log2(a / b) > 1.8 for a, b in zip(errs, errs[1:]))          # O(h^2)
+
+
+def test_pole_angle_of_the_cell_centred_rings_gives_the_default_net() -> None:
+    for k in (2, 5, 20, 33):
+        assert np.allclose(ring_angles(k, np.pi / (2 * k)), ring_angles(k), rtol=0, atol=1e-14)
+        a, b = ellipsoid(k, 7), ellipsoid(k, 7, pole_angle=np.pi / (2 * k))
+        assert np.abs(a.V - b.V).max() < 1e-15 and np.array_equal(a.F, b.F)
+        assert "pole_angle" not in a.params and b.params["pole_angle"] == np.pi / (2 * k)
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.1, np.pi / 2, 2.0, float("nan"), float("inf")])
+def test_pole_angle_out_of_range_is_refused(bad: float) -> None:
+    with pytest.raises(ValueError, match=r"pole_angle = .* must lie in \(0, pi/2\)"):
+        ellipsoid(10, 10, pole_angle=bad)
 
 
 @pytest.mark.parametrize("closed", [True, False])

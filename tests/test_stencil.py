@@ -271,6 +271,30 @@ def test_large_net_runs_the_parallel_kernel():
     assert not np.array_equal(a.x, x0)
 
 
+def test_one_thread_on_a_large_net_gives_the_pool_s_words():
+    # the caller may keep a large net on its own thread (a real-time loop's tail): the serial
+    # kernel, the same words and events as the split one, and the fixed level's threads option
+    from cnn_array import levels
+    from cnn_array.problem import program_problem
+    prog = _large()
+    one, pool = StencilModel(prog, parallel=False), StencilModel(prog)
+    assert one._run.targetoptions["parallel"] is False and pool._run.targetoptions["parallel"] is True
+    assert StencilModel(_wide(), parallel=True)._run.targetoptions["parallel"] is True
+    rng = np.random.default_rng(11)
+    x0, w0 = random_state(rng, prog)
+    words = rng.integers(-4000, 4000, (6, 3, 3))
+    cells = np.array([7, 2100, 4050])
+    a, b = one.initial(x0, w0), pool.initial(x0, w0)
+    one.advance(a, 6, cells, words)
+    pool.advance(b, 6, cells, words)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.w, b.w) and not np.array_equal(a.x, x0)
+    assert np.array_equal(a.events_per_cell, b.events_per_cell) and a.events_per_step == b.events_per_step
+    lev = levels.get("fixed", threads="one")
+    assert lev.initial(program_problem(prog)).engine.parallel is False
+    with pytest.raises(ValueError, match="threads must be one of auto, one"):
+        levels.get("fixed", threads="two")
+
+
 def test_kernel_variants_differ_in_numbas_cache_key(monkeypatch):
     """numba keys a cached closure on its cell values, not on ``parallel=``: the flag must be a cell."""
     prog = _wide()

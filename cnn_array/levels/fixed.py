@@ -3,8 +3,10 @@
 Two back ends compute the same words (``tests/test_conformance.py`` holds them equal step by
 step): ``csr`` (``cnn_array.models.fixed.FixedModel``: any net, pruned taps in CSR per cell) and
 ``stencil`` (``cnn_array.models.stencil.StencilModel``: grid programs as streamed 3 x 3 planes).
-``backend="auto"`` (default) takes the stencil path whenever the program allows it. This level is
-the reference every other digital level is compared against.
+``backend="auto"`` (default) takes the stencil path whenever the program allows it; ``threads="one"``
+runs the stencil kernel on the calling thread at every size ("auto": nets of ``PARALLEL_CELLS``
+cells or more split over the cores), which a real-time loop may prefer for its tail (docs/haptics.md).
+This level is the reference every other digital level is compared against.
 
 A program larger than its chip's memories (the chip YAML's ``memory`` section) runs in tiles
 streamed through the chip (``cnn_array.tiling``; ``tiling="off"`` runs it whole, ``halo`` fixes the
@@ -26,9 +28,10 @@ from cnn_array.tiling import K_MAX, TiledModel
 from fixedpoint import to_float
 from templates.program import Program, space_variant
 
-__all__ = ["BACKENDS", "FixedLevel", "load_words", "si_of_words"]
+__all__ = ["BACKENDS", "FixedLevel", "THREADS", "load_words", "si_of_words"]
 
 BACKENDS = ("auto", "csr", "stencil")
+THREADS = ("auto", "one")
 
 
 def si_of_words(prog: Program, x: np.ndarray, w: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
@@ -40,17 +43,20 @@ def si_of_words(prog: Program, x: np.ndarray, w: np.ndarray | None) -> tuple[np.
 
 
 class FixedLevel(Level):
-    """Bit-exact fixed-point words of a chip program (options: ``backend``; ``tiling``, ``halo``
-    for programs larger than the chip's memories)."""
+    """Bit-exact fixed-point words of a chip program (options: ``backend``, ``threads``; ``tiling``,
+    ``halo`` for programs larger than the chip's memories)."""
 
     name = "fixed"
     summary = "bit-exact fixed-point functional model (CSR or stencil back end)"
     digital = True
 
-    def __init__(self, backend: str = "auto", tiling: str = "auto", halo: int | None = None, **options) -> None:
+    def __init__(self, backend: str = "auto", tiling: str = "auto", halo: int | None = None, threads: str = "auto",
+                 **options) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"fixed level: backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-        super().__init__(backend=backend, **tiling_options("fixed", tiling, halo), **options)
+        if threads not in THREADS:
+            raise ValueError(f"fixed level: threads must be one of {', '.join(THREADS)}, got {threads!r}")
+        super().__init__(backend=backend, threads=threads, **tiling_options("fixed", tiling, halo), **options)
 
     def supports(self, problem: Problem) -> str | None:
         why = no_program(problem, "the fixed-point model")
@@ -77,7 +83,7 @@ class FixedLevel(Level):
         """The back end that runs ``prog``."""
         b = self.options["backend"]
         if b == "stencil" or (b == "auto" and StencilModel.applicable(prog)):
-            return StencilModel(prog)
+            return StencilModel(prog, parallel=False if self.options["threads"] == "one" else None)
         return FixedModel(prog)
 
     def initial(self, problem: Problem, x: np.ndarray | None = None, w: np.ndarray | None = None) -> State:

@@ -522,14 +522,15 @@ class StencilModel:
     boundary rules (every shipped grid net and card does); otherwise use ``FixedModel``.
     Attributes a reader may want: ``f64`` (which back end runs), ``planes`` (the streamed
     coefficient planes), ``bn_*`` (bundles of nine planes run in one pass), ``pl_scalar`` (which
-    of the other taps are registers), ``parallel`` (rows split over the cores), ``rows_run`` (the
+    of the other taps are registers), ``parallel`` (rows split over the cores: the constructor's
+    ``parallel``, or by default nets of ``PARALLEL_CELLS`` cells or more), ``rows_run`` (the
     grid rows a step computes: whole fixed rows at either end are left out).
 
     The model owns the padded state buffers a call runs on, so one model serves one caller at a
     time (two threads advancing the same model at once would share them); states are the caller's.
     """
 
-    def __init__(self, prog: Program):
+    def __init__(self, prog: Program, parallel: bool | None = None):
         bnd = grid_boundary(prog.nbr, prog.grid) if prog.grid is not None else None
         if bnd is None:
             raise ValueError("stencil model: the program is not a grid with per-axis boundary rules; use FixedModel")
@@ -600,7 +601,7 @@ class StencilModel:
         has_bias = bool(prog.bias.any())
         self.bias = np.stack([self._flat(prog.bias[p].reshape(R, C)) for p in range(L)]).astype(word) \
             if has_bias else np.zeros((L, 1), word)
-        self.parallel = prog.n_cells >= PARALLEL_CELLS
+        self.parallel = prog.n_cells >= PARALLEL_CELLS if parallel is None else bool(parallel)
         # rows of fixed cells only, at either end of the grid, are left out of the compute range
         # (their words never change; their neighbours still read them)
         live_rows = np.flatnonzero((~prog.fixed).reshape(R, C).any(axis=1))
