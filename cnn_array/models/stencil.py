@@ -41,7 +41,11 @@ _F64 = np.dtype(np.float64)
 _N_PARTS = 14                       # int64 arrays packed into the kernel's first constant argument
 _HEAD = _N_PARTS + 1 + 4            # its header: the bounds of those parts and of the 3 word parts
 PARALLEL_CELLS = 4096               # nets at least this large split blocks over the machine's cores
-BLOCK = 1024                        # about this many flat words per block: its accumulators stay in L1
+# about this many flat words per block: its accumulators (3 layers: 96 KB) stay in L2. Larger than
+# an L1-sized block (1024) because each block sets up its plane views and loops afresh: 4096 ran
+# 7-10 % faster on one thread at 2500-10000 cells, 7 % on the 512 x 512 EDGE card, the same at
+# 128 x 128 x 3 on two threads (docs/performance.md)
+BLOCK = 4096
 
 
 @njit(cache=True)
