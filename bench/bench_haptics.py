@@ -120,7 +120,7 @@ def run(quick: bool = False) -> Results:
 def _largest_host_net(res: Results, quick: bool) -> None:
     """The largest side x side ellipsoid net (the scene's object refined: ``EllipsoidFamily``, its
     pole holes and fixed cap kept, h stable, so the steps per tick grow with the side) whose
-    fixed-point tick (``model.step`` over 1 ms simulated, a held force on one cell of the free rim)
+    fixed-point tick (``model.step`` over 1 ms simulated, 5 mN held on one cell of the free rim)
     has its p99 under 1 ms on this host, on one thread or (nets of 4096 cells or more) split over
     the cores, whichever is faster: sides in steps of 10, then bisected to one side."""
     from cnn_array.models.stencil import PARALLEL_CELLS
@@ -130,7 +130,7 @@ def _largest_host_net(res: Results, quick: bool) -> None:
 
     def p99_of(m: ChipDeformationModel, side: int) -> float:
         f = np.zeros((m.prog.n_cells, 3))
-        f[m.prog.n_cells - side // 2] = (0.0, 0.0, -0.01)
+        f[m.prog.n_cells - side // 2] = (0.0, 0.0, -0.005)      # no word saturates (0.01 N: the onset does)
         for _ in range(3):
             m.step(f, T)
         times = np.empty(ticks)
