@@ -345,8 +345,8 @@ class EllipsoidFamily:
 
     Side s has rows = cols = s, the scene's semi-axes and the polar radius of its pole holes (its
     ``pole_angle``, or pi / (2 rows) of its cell-centred rings; ``templates.nets.ellipsoid``), so
-    every side is the same object; the scene's size is the scene's net itself. Fixed: the rings at
-    polar angles up to the largest of the scene's fixed cells (at least one ring), the same cap.
+    every side is the same object; the scene's size is the scene's net itself. Fixed: each ring
+    whose nearest scene ring holds a fixed cell (``fixed_cells``), the same region of the object.
     Refined so, the polar rings shrink as 1 / side like every other cell and the stable step falls
     as 1 / side; the cell-centred generator's holes would shrink too, its polar rings as 1 / side^2
     (docs/haptics.md). Templates and stable bounds are cached.
@@ -363,9 +363,10 @@ class EllipsoidFamily:
         self.semi_axes = tuple(float(a) for a in net.params["semi_axes"])
         rows = net.grid[0]
         self.pole_angle = float(net.params.get("pole_angle", math.pi / (2 * rows)))
-        # polar angle of each scene cell's ring (its row), of the last fixed ring: the cap
-        theta = ring_angles(rows, net.params.get("pole_angle"))
-        self.cap_angle = float(theta[sc.fixed // net.grid[1]].max(initial=theta[0]))
+        # the scene's rings (polar angles) and which of them hold a fixed cell
+        self._scene_rings = ring_angles(rows, net.params.get("pole_angle"))
+        self._scene_fixed = np.zeros(rows, bool)
+        self._scene_fixed[sc.fixed // net.grid[1]] = True
         self.scene_steps = int(round(1.0 / (self.rate_hz * sc.dt)))
         if abs(self.scene_steps * sc.dt * self.rate_hz - 1.0) > 1e-9:
             raise ValueError(f"{sc.source}: dt = {sc.dt} s does not divide the {1e3 / self.rate_hz:g} ms tick")
@@ -376,9 +377,18 @@ class EllipsoidFamily:
         net = self.scene.net
         if net.grid != (side, side):
             net = ellipsoid(side, side, self.semi_axes, pole_angle=self.pole_angle)
-        theta = ring_angles(side, net.params.get("pole_angle"))
-        rings = max(1, int(np.count_nonzero(theta <= self.cap_angle * (1 + 1e-12))))
-        return assemble(net, self.scene.material, self.scene.operator, fixed=np.arange(rings * side))
+        return assemble(net, self.scene.material, self.scene.operator, fixed=self.fixed_cells(side))
+
+    def fixed_cells(self, side: int) -> np.ndarray:
+        """Fixed cells of the side x side net: the scene's own at its size, else every cell of each
+        ring whose nearest scene ring (by polar angle) holds a fixed cell, so the clamped region
+        keeps its place on the object."""
+        if self.scene.net.grid == (side, side):
+            return self.scene.fixed
+        theta = ring_angles(side, self.pole_angle)
+        nearest = np.abs(theta[:, None] - self._scene_rings[None, :]).argmin(axis=1)
+        rings = np.flatnonzero(self._scene_fixed[nearest])
+        return (rings[:, None] * side + np.arange(side)[None, :]).ravel()
 
     @cache
     def h_stable(self, side: int) -> float:

@@ -373,16 +373,31 @@ def test_net_family_refines_the_scene_object_and_its_step_falls_as_one_over_side
     assert fam.template(20).rest.tobytes() == sc.net.V.tobytes()
     assert np.array_equal(np.flatnonzero(fam.template(20).fixed), sc.fixed)
     c = sc.net.params["semi_axes"][2]
-    theta_cap = math.pi * 1.5 / 20                      # ring 1 of the scene's cell-centred rings
+    scene_theta = math.pi * (np.arange(20) + 0.5) / 20   # the scene's cell-centred rings; 0 and 1 fixed
     for side in (40, 80):
         t = fam.template(side)
         theta = np.arccos(t.rest[:, 2].reshape(side, side)[:, 0] / c)
         assert theta[0] == pytest.approx(math.pi / 40, rel=1e-9) and theta[-1] == pytest.approx(math.pi * 39 / 40, rel=1e-9)
-        rings = np.flatnonzero(t.fixed.reshape(side, side).all(axis=1))
-        assert t.fixed.sum() == rings.size * side and np.array_equal(rings, np.arange(rings.size))
-        assert theta[rings[-1]] <= theta_cap * (1 + 1e-9) < theta[rings[-1] + 1]
+        fixed = t.fixed.reshape(side, side)
+        assert np.array_equal(fixed.all(axis=1), fixed.any(axis=1))              # whole rings
+        # a ring is fixed where the scene ring nearest its polar angle is (ring 0 or 1): theta < the
+        # midpoint between the scene's rings 1 and 2
+        assert np.array_equal(fixed[:, 0], theta < 0.5 * (scene_theta[1] + scene_theta[2]))
     r = fam.h_stable(40) / fam.h_stable(80)
     assert 1.6 < r < 2.4, f"h_stable(40) / h_stable(80) = {r}"
+
+
+def test_net_family_keeps_a_clamp_at_the_bottom_at_the_bottom(tmp_path):
+    p = tmp_path / "hung-low.yaml"
+    p.write_text("name: hung-low\nmesh: {generator: ellipsoid, rows: 12, cols: 12, semi_axes: [0.05, 0.04, 0.03],"
+                 " pole_angle: 0.2}\nmaterial: {E: 1.0e+4, nu: 0.3, thickness: 2.0e-3, areal_density: 2.0, damping: 40.0}\n"
+                 "fixed: {rows: [10, 11]}\nloads:\n  - {vertex: 5, force: [0.0, 0.0, 0.01], profile: step}\n"
+                 "chip: falcon-fpga\ndt: 1.0e-4\nduration: 0.01\n")
+    fam = EllipsoidFamily(load_scene(p))
+    assert fam.pole_angle == 0.2
+    rings = np.unique(fam.fixed_cells(34) // 34)
+    assert np.array_equal(rings, np.arange(29, 34))          # ring r is nearest scene ring round(r / 3): 10, 11
+    assert fam.template(12).rest[0, 2] == pytest.approx(0.03 * math.cos(0.2), rel=1e-12)
 
 
 def test_vertex_normals_point_outward(fixed_model):
