@@ -104,6 +104,8 @@ def ring_angles(rows: int, pole_angle: float | None = None) -> np.ndarray:
     """Polar angles (rad) of the ``rows`` latitude rings of :func:`ellipsoid` (row r is ring r)."""
     if pole_angle is None:
         return np.pi * (np.arange(rows) + 0.5) / rows
+    if rows < 2:
+        raise ValueError(f"ring_angles: rings between two pole holes need rows >= 2, got {rows}")
     return pole_angle + (np.pi - 2.0 * pole_angle) * np.arange(rows) / (rows - 1)
 
 

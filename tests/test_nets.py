@@ -138,6 +138,8 @@ def test_pole_angle_of_the_cell_centred_rings_gives_the_default_net() -> None:
         a, b = ellipsoid(k, 7), ellipsoid(k, 7, pole_angle=np.pi / (2 * k))
         assert np.abs(a.V - b.V).max() < 1e-15 and np.array_equal(a.F, b.F)
         assert "pole_angle" not in a.params and b.params["pole_angle"] == np.pi / (2 * k)
+    with pytest.raises(ValueError, match="rows >= 2"):
+        ring_angles(1, 0.1)
 
 
 @pytest.mark.parametrize("bad", [0.0, -0.1, np.pi / 2, 2.0, float("nan"), float("inf")])
