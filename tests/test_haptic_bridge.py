@@ -413,7 +413,7 @@ def test_cli_writes_the_latency_report(tmp_path, capsys):
     for key in ("budget_s", "modelled_total_s", "stages", "measured_p50_s", "measured_p99_s", "measured_max_s",
                 "deadline_misses", "ticks"):
         assert key in doc
-    assert doc["budget_s"] == 1e-3 and doc["ticks"] == 150 and doc["steps_per_tick"] == 5
+    assert doc["budget_s"] == 1e-3 and doc["ticks"] == 150 and doc["steps_per_tick"] == 5 and doc["threads"] == "auto"
     ma = load_chip("falcon-fpga").microarch
     m = ChipDeformationModel.from_scene(f_max_N=OMNI.max_force_N)
     assert doc["stages"]["chip_compute"] == 5 * step_cycles(m.prog, ma).total / ma.clock_hz
@@ -424,9 +424,17 @@ def test_cli_writes_the_latency_report(tmp_path, capsys):
     assert "chip compute" in (out / "latency_report.md").read_text()
     assert not list(out.glob(".*tmp"))
     capsys.readouterr()
-    assert main(["haptics", "--out", str(out), "--ticks", "20", "--stiffness", "2000"]) == 0
+    assert main(["haptics", "--out", str(out), "--ticks", "20", "--stiffness", "2000", "--threads", "one"]) == 0
     err = capsys.readouterr().err
     assert "warning: NOT passive" in err and "model side" in err
+    assert json.loads((out / "latency.json").read_text())["threads"] == "one"
+
+
+def test_cli_unknown_threads_choice_is_one_line_exit_2(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["haptics", "--out", str(tmp_path), "--threads", "two"])
+    err = capsys.readouterr().err.strip()
+    assert exc.value.code == 2 and len(err.splitlines()) == 1 and "--threads" in err and "'one'" in err
 
 
 def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys):

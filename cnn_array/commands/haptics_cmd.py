@@ -3,7 +3,8 @@ its latency against the budget.
 
     cnnchip haptics [SCENE] --out DIR [--device NAME] [--chip NAME] [--model fixed|float]
                     [--trajectory push|pull|drag|FILE] [--ticks N] [--realtime]
-                    [--stiffness K] [--damping B] [--readback state|contact] [--scaling]
+                    [--stiffness K] [--damping B] [--readback state|contact] [--threads auto|one]
+                    [--scaling]
 
 Checks the coupling before running (Colgate-Schenkel passivity on the device side, and the held
 coupling's growth on the model side), runs the loop (as fast as possible, or paced in real time),
@@ -29,6 +30,7 @@ from cnn_array.haptic_bridge import (ARITHMETICS, H_POLICIES, READBACKS, ChipDef
                                      coupling_growth, default_stiffness, digital_microarch, largest_stable_coupling,
                                      model_timing,
                                      readback_words, scene_trajectory)
+from cnn_array.levels.fixed import THREADS
 from cnn_array.provenance import versions
 from cnn_array.scene import load_scene
 from haptics.coupling import VirtualCoupling
@@ -65,6 +67,9 @@ def add_parser(sub: argparse._SubParsersAction, name: str, summary: str) -> None
     p.add_argument("--readback", choices=READBACKS, default="state",
                    help="chip read-back per tick: state = u, w of every live cell (default); contact = 3x3 "
                         "neighbourhood of the contact cell")
+    p.add_argument("--threads", choices=THREADS, default="auto",
+                   help="fixed point: 'one' runs every tick on this thread (a tighter tail on a shared machine), "
+                        "'auto' splits nets of 4096 cells or more over the cores (default auto)")
     p.add_argument("--force-unstable", action="store_true", help="run even if the scene's dt exceeds the stable bound")
     p.add_argument("--scaling", action="store_true",
                    help="also find the largest ellipsoid net (10..200 per side) each digital chip runs in the budget")
@@ -102,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     chip = load_chip(args.chip or sc.chip)
     digital_microarch(chip)
     model = ChipDeformationModel.from_scene(sc, args.chip, args.model, f_max_N=device.max_force_N,
-                                            force_unstable=args.force_unstable)
+                                            force_unstable=args.force_unstable, threads=args.threads)
     steps = model.steps_for(T)
     traj = _trajectory(args.trajectory, model)
     vertex = _contact_vertex(model, traj)
@@ -141,6 +146,7 @@ def run(args: argparse.Namespace) -> int:
     doc.update({
         "scene": sc.name, "scene_hash": sc.hash, "arithmetic": args.model, "h_s": model.h, "steps_per_tick": steps,
         "simulated_time_s": model.t, "readback": args.readback, "readback_words": readback_words(model.prog, args.readback),
+        "threads": args.threads,
         "trajectory": args.trajectory, "coupling_stiffness_N_per_m": k_c, "coupling_damping_Ns_per_m": args.damping,
         "passive": passivity.ok, "passivity_message": passivity.message, "contact_vertex": vertex,
         "coupling_growth_per_tick": growth, "largest_stable_coupling_N_per_m": k_model,
