@@ -108,6 +108,9 @@ class ChipDeformationModel:
             raise ValueError(f"ChipDeformationModel: needs a second-order (deformation) program, got {prog.kind!r}")
         if arithmetic not in ARITHMETICS:
             raise ValueError(f"ChipDeformationModel: arithmetic must be one of {', '.join(ARITHMETICS)}, got {arithmetic!r}")
+        if arithmetic != "fixed" and threads != "auto":
+            raise ValueError(f"ChipDeformationModel: threads={threads!r} chooses the fixed level's kernel; the "
+                             f"{arithmetic} level has no such choice (leave threads at 'auto')")
         rest = np.ascontiguousarray(rest, dtype=np.float64)
         if rest.shape != (prog.n_cells, 3):
             raise ValueError(f"ChipDeformationModel: rest must be ({prog.n_cells}, 3) m, got shape {rest.shape}")

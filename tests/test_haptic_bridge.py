@@ -437,6 +437,11 @@ def test_cli_unknown_threads_choice_is_one_line_exit_2(tmp_path, capsys):
     assert exc.value.code == 2 and len(err.splitlines()) == 1 and "--threads" in err and "'one'" in err
 
 
+def test_threads_on_the_float_model_is_refused_not_ignored(fixed_model):
+    with pytest.raises(ValueError, match="threads='one' chooses the fixed level's kernel"):
+        ChipDeformationModel(fixed_model.prog, fixed_model.rest_positions(), "float", threads="one")
+
+
 def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys):
     unstable = tmp_path / "unstable.yaml"
     unstable.write_text(_stiff_scene(tmp_path).text.replace("dt: 1.0e-4", "dt: 2.0e-4"))   # bound 0.12 ms
