@@ -293,8 +293,8 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
         nb = (c_hi - c_lo + blk - 1) // blk
         # events per block of a step. Outside the block loop only plain loops: with parallel=True
         # numba makes an array expression or a reduction (np.zeros, .sum()) a parallel region of
-        # its own, and each region costs a wake-up of the waiting threads (about 12 us with the
-        # passive wait policy, fixedpoint.threads) on every step
+        # its own, and each region costs a wake-up of the waiting threads on every step (about
+        # 12 us once they sleep; fixedpoint.threads lets them spin a few us first)
         ev_blk = np.empty(nb, np.int64)
         for b in range(nb):
             ev_blk[b] = 0
