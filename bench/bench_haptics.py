@@ -164,3 +164,24 @@ def _largest_host_net(res: Results, quick: bool) -> None:
         best, over = (mid, over) if under_budget(mid) else (best, mid)
     res.add("largest_net_cells_1khz", best * best, "", f"{best} x {best}, {how.get(best, '-')}: p99 tick under 1 ms "
             "(target >= 10000)")
+    _steps_only(res, fam, 50 if quick else 100)
+
+
+def _steps_only(res: Results, fam: EllipsoidFamily, side: int) -> None:
+    """The chip steps of one tick of the side x side net alone (``StencilModel.advance``, many
+    ticks' steps per call: no gather, force words, packing or SI state), median, on one thread
+    and split: a floor under the tick no per-tick saving goes below. Also the kernel's rate in
+    multiply-accumulates per second, to set beside ``cnnchip bench array``'s ``limit.mac_per_s``."""
+    steps = fam.steps(side, "stable")
+    prog = fam.model(side, threads="one").prog
+    best = {}
+    for th, parallel in (("one", False), ("split", True)):
+        m = StencilModel(prog, parallel=parallel)
+        st = m.initial()
+        best[th] = median_time(lambda m=m, st=st: m.advance(st, 10 * steps), repeat=9) / 10
+        res.add(f"steps_only_tick_s.{side}x{side}.{th}", best[th], "s",
+                f"{steps} chip steps, {'one thread' if th == 'one' else 'split over the cores'}, no per-tick work")
+        res.add(f"step_macs_per_s.{side}x{side}.{th}", m.macs_per_step() * steps / best[th], "MAC/s",
+                f"{m.macs_per_step() / np.count_nonzero(~prog.fixed):.0f} MAC per live cell and step")
+    res.add(f"steps_only_tick_s.{side}x{side}", min(best.values()), "s",
+            "the faster of the two: over 1 ms, no saving outside the step loop brings this net to 1 kHz")
