@@ -25,4 +25,4 @@ run: $(VENV)/.installed
 ## make test: same environment plus dev extras, lint (ruff) and run the whole suite (fuzz corpus included)
 test: $(VENV)/.installed-dev
 	$(PY) -m ruff check .
-	$(PY) -m pytest -n auto --dist loadfile
+	$(PY) -m pytest -n auto --maxprocesses 4 --dist loadfile
