@@ -295,6 +295,33 @@ def test_one_thread_on_a_large_net_gives_the_pool_s_words():
         levels.get("fixed", threads="two")
 
 
+@pytest.mark.parametrize("plant", [
+    [(1, 3000, "x")],                            # one bad state word in the second half of the rows
+    [(1, 3000, "x"), (2, 100, "x")],             # the layer-1 word is the first, though a later part
+    [(0, 4000, "w"), (1, 10, "w")],              # velocity words, the first in the last row part
+])
+def test_the_split_kernel_refuses_the_same_first_word_as_one_thread(plant):
+    # a refused call names the first out-of-range word in layer-major order, whichever variant
+    # runs (a split pack, one row range per thread, must merge its parts' first words to that)
+    prog = _large()
+    f = prog.formats
+    msgs = []
+    for m in (StencilModel(prog, parallel=False), StencilModel(prog, parallel=True)):
+        st = m.initial()
+        for layer, cell, which in plant:
+            if which == "x":
+                st.x[layer, cell] = f.state.max_raw + 1
+            else:
+                st.w[layer, cell] = f.vel.min_raw - 1
+        with pytest.raises(ValueError) as err:
+            m.advance(st, 2)
+        assert st.steps == 0                                  # refused before any step ran
+        msgs.append(str(err.value))
+    layer, cell, which = min(plant, key=lambda t: t[0] * prog.n_cells + t[1])
+    name = "state" if which == "x" else "velocity"
+    assert msgs[0] == msgs[1] and f"{name} word" in msgs[0] and f"layer {layer}, cell {cell} " in msgs[0]
+
+
 def test_kernel_variants_differ_in_numbas_cache_key(monkeypatch):
     """numba keys a cached closure on its cell values, not on ``parallel=``: the flag must be a cell."""
     prog = _wide()
