@@ -297,12 +297,12 @@ def test_one_thread_on_a_large_net_gives_the_pool_s_words():
 
 @pytest.mark.parametrize("plant", [
     [(1, 3000, "x")],                            # one bad state word in the second half of the rows
-    [(1, 3000, "x"), (2, 100, "x")],             # the layer-1 word is the first, though a later part
-    [(0, 4000, "w"), (1, 10, "w")],              # velocity words, the first in the last row part
+    [(1, 3000, "x"), (2, 100, "x")],             # the layer-1 word is the first, though in later rows
+    [(0, 4000, "w"), (1, 10, "w")],              # velocity words, the first in the last rows
 ])
 def test_the_split_kernel_refuses_the_same_first_word_as_one_thread(plant):
     # a refused call names the first out-of-range word in layer-major order, whichever variant
-    # runs (a split pack, one row range per thread, must merge its parts' first words to that)
+    # runs (both pack on one thread today; a pack split by rows would have to merge to this word)
     prog = _large()
     f = prog.formats
     msgs = []
