@@ -85,16 +85,21 @@ def test_modal_solution_matches_solve_ivp(profile):
     free = np.tile(~t.fixed, 3)
     K = t.stiffness_matrix().toarray()[np.ix_(free, free)]
     m = t.mass_vector()[free]
-    F = np.zeros((3, n))
+    # two loads on the profile under test (the closed form sums them as one modal force) and a
+    # step on a third cell: the ODE sees their sum
+    F, G = np.zeros((3, n)), np.zeros((3, n))
     F[:, 33] = f
-    Ff = F.ravel()[free]
+    F[:, 20] = -0.5 * f[::-1]
+    G[:, 27] = (0.1, 0.0, -0.02)
+    Ff, Gf = F.ravel()[free], G.ravel()[free]
     kind = profile["kind"]
     fac = {"step": lambda s: 1.0, "ramp": lambda s: min(s / 0.01, 1.0),
            "sine": lambda s: np.sin(2 * np.pi * 30 * s)}[kind]
     k = len(m)
-    sol = solve_ivp(lambda s, z: np.concatenate([z[k:], (fac(s) * Ff - K @ z[:k] - MAT.damping * m * z[k:]) / m]),
+    sol = solve_ivp(lambda s, z: np.concatenate([z[k:], (fac(s) * Ff + Gf - K @ z[:k] - MAT.damping * m * z[k:]) / m]),
                     (0, 0.05), np.zeros(2 * k), method="DOP853", rtol=1e-11, atol=1e-14, max_step=1e-3)
-    got = ms.displacement(0.05, [(33, f, profile)]).ravel()[free]
+    loads = [(33, f, profile), (27, G[:, 27], {"kind": "step"}), (20, F[:, 20], dict(profile))]
+    got = ms.displacement(0.05, loads).ravel()[free]
     assert np.abs(got - sol.y[:k, -1]).max() / np.abs(sol.y[:k, -1]).max() < 1e-8
 
 

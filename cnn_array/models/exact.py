@@ -112,14 +112,28 @@ class ModalSolution:
         c2 = -qp0 - c1
         return np.real(np.imag(H * np.exp(1j * om * t)) + c1 * np.exp(l1 * t) + c2 * np.exp(l2 * t))
 
+    def _modal_forces(self, loads: list) -> list[tuple[np.ndarray, dict]]:
+        """(modal force (modes,) N, profile) of ``loads``, loads with the same profile summed: a
+        load enters through the mode-shape rows of its own cell's free layers only."""
+        L, n = self.t.n_layers, self.t.n_cells
+        row = np.cumsum(self.free) - 1                      # flat (layer, cell) index -> free row
+        groups: dict[tuple, tuple[np.ndarray, dict]] = {}
+        for cell, force, prof in loads:
+            idx = np.arange(L) * n + cell
+            keep = self.free[idx]
+            fk = np.asarray(force, np.float64)[keep] @ self.phi[row[idx[keep]]]
+            key = tuple(sorted((k, str(v)) for k, v in prof.items()))
+            if key in groups:
+                groups[key] = (groups[key][0] + fk, prof)
+            else:
+                groups[key] = (fk, prof)
+        return list(groups.values())
+
     def displacement(self, t: float, loads: list) -> np.ndarray:
         """u(t) (L, n) m for loads [(cell, force (L,), profile dict)] starting from rest at t = 0."""
         L, n = self.t.n_layers, self.t.n_cells
         q = np.zeros_like(self.w2)
-        for cell, force, prof in loads:
-            F = np.zeros(L * n)
-            F[np.arange(L) * n + cell] = force
-            fk = self.phi.T @ F[self.free]
+        for fk, prof in self._modal_forces(loads):
             kind = prof.get("kind", "step")
             if kind == "step":
                 q += fk * self._unit_step(t)
