@@ -13,8 +13,6 @@ The word-length search and the quantization study rank chips by these keys (``OB
 """
 from __future__ import annotations
 
-import tempfile
-
 from cnn_array.chips import Chip
 from cnn_array.scene import Scene
 
@@ -37,7 +35,7 @@ def chip_costs(sc: Scene, chip: Chip, energy_steps: int = 50, problem=None, coun
     from cnn_array.microarch import bus_cycles, step_cycles
     from cnn_array.problem import run_steps, scene_problem
     from cnn_array.resources import estimate, program_shape
-    from cnn_array.rtl_verify import case_from_problem, prepare
+    from cnn_array.rtl_verify import case_from_problem, case_params
     if chip.kind != "digital" or chip.microarch is None:
         return {"notes": [f"chip {chip.name} is not a digital chip with a microarch section: no costs"]}
     problem = problem or scene_problem(sc, chip)
@@ -57,8 +55,7 @@ def chip_costs(sc: Scene, chip: Chip, energy_steps: int = 50, problem=None, coun
         out["notes"].append(f"chip {chip.name} has no energy section: no energy keys")
     try:
         case = case_from_problem(problem, ma, 1, f"{sc.name} on {chip.name}")
-        with tempfile.TemporaryDirectory() as tmp:
-            params = prepare(case, tmp)
+        params = case_params(case)
         out.update({f"resources.{k}": v for k, v in estimate(params, program_shape(case, params)).items()})
     except ValueError as exc:
         out["notes"].append(f"resources: {str(exc).splitlines()[0]}")

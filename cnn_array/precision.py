@@ -135,6 +135,8 @@ def _worst_response(C: sp.csc_matrix, lu, R: np.ndarray) -> tuple[float, bool]:
     """max_j sum_i |C^-1|_ji R_i and whether it is exact (dense inverse) or estimated (onenormest
     of diag(R) C^-T, whose 1-norm is that infinity norm; ``lu`` the factors of C)."""
     n = C.shape[0]
+    if not R.any():                     # error feedback, dither: no deadband, nothing to invert
+        return 0.0, True
     if n <= DENSE_UNKNOWNS:
         G = np.linalg.inv(C.toarray())
         return float((np.abs(G) @ R).max()), True

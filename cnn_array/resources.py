@@ -113,16 +113,10 @@ def lane_roms(images: dict[str, np.ndarray], P: int, width: int) -> list[list[in
 def program_shape(case, params: dict[str, int]) -> dict:
     """The program-dependent counts :func:`memories` needs, from an ``rtl_verify.RtlCase`` and its
     parameters: ``u_copies`` (:func:`reading_lanes`) and ``lane_roms`` (:func:`lane_roms`)."""
-    import json
-    import tempfile
-    from pathlib import Path
-
     from cnn_array.rtl_verify import lane_images, tap_lists
-    from templates.export import export
+    from templates.export import export_manifest
     d = derived(params)
-    with tempfile.TemporaryDirectory() as tmp:
-        export(case.program, tmp, formats=("json",))
-        rom, ntaps = tap_lists(case.program, json.loads((Path(tmp) / "manifest.json").read_text()))
+    rom, ntaps = tap_lists(case.program, export_manifest(case.program))
     return {"u_copies": reading_lanes(rom, ntaps, d["G"], d["HW"] if d["P"] > 1 else 0),
             "halo_layers": halo_layers(rom, ntaps, d["G"]),
             "lane_roms": lane_roms(lane_images(case.program, params, rom, ntaps), d["P"], d["CB"])}

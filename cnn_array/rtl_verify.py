@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import json
 import math
 import os
 import re
@@ -38,14 +37,15 @@ import yaml
 from cnn_array.microarch import MicroArch, active_taps, space_variant
 from templates.yamlio import load_yaml
 from templates.atomic import write_bytes_atomic, write_text_atomic
-from templates.export import Memory, export, hex_image, memories
+from templates.export import Memory, export, export_manifest, hex_image, memories
 from templates.datapath import KINDS, Boundary
 from templates.program import BOUNDARY_RULES, Program, grid_table
 
 if TYPE_CHECKING:
     from cnn_array.scene import Scene
 
-__all__ = ["build", "case_from_problem", "case_from_scene", "check_supported", "DEFAULT_SCENE", "default_scene", "first_mismatch", "lint",
+__all__ = ["build", "case_from_problem", "case_params", "case_from_scene", "check_supported", "DEFAULT_SCENE",
+           "default_scene", "first_mismatch", "lint",
            "Mismatch", "prepare", "random_state", "reference", "RTL_DIR", "rtl_params", "RTL_SOURCES", "RtlCase",
            "run_built", "simulate", "SIMULATORS", "tap_lists", "TB_WAIVERS", "TESTBENCH", "Trace", "TYPE_INPUT",
            "TYPE_SELF", "TYPE_TAP", "with_microarch"]
@@ -443,16 +443,29 @@ def lane_images(prog: Program, params: dict[str, int], rom: np.ndarray, ntaps: n
     return out
 
 
+def _case_params(case: RtlCase) -> tuple[dict, dict[str, int]]:
+    """(the export's manifest, the RTL parameters) of ``case``, in memory; refuses what the RTL
+    does not implement (``check_supported``)."""
+    counts = case.host_words()
+    manifest = export_manifest(case.program)
+    return manifest, rtl_params(case.program, case.ma, manifest, case.steps, int(counts.sum()),
+                                int(counts.max(initial=0)))
+
+
+def case_params(case: RtlCase) -> dict[str, int]:
+    """The parameters :func:`prepare` returns for ``case``, without writing its run files (what
+    the resource model needs: ``cnn_array.costs``, ``cnn_array.synth_grid``)."""
+    return _case_params(case)[1]
+
+
 def prepare(case: RtlCase, run_dir: str | os.PathLike) -> dict[str, int]:
     """Write the export and the run files of ``case`` into ``run_dir``; returns the parameters."""
     out = Path(run_dir)
-    out.mkdir(parents=True, exist_ok=True)
     prog = case.program
     counts = case.host_words()
-    check_supported(prog, case.ma, int(counts.max(initial=0)))
+    manifest, params = _case_params(case)               # refused before anything is written
+    out.mkdir(parents=True, exist_ok=True)
     export(prog, out, formats=("hex", "json"))
-    manifest = json.loads((out / "manifest.json").read_text())
-    params = rtl_params(prog, case.ma, manifest, case.steps, int(counts.sum()), int(counts.max(initial=0)))
     rom, ntaps = tap_lists(prog, manifest)
     L, n = prog.n_layers, prog.n_cells
     sb, vb = params["SB"], params["VB"]

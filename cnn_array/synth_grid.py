@@ -95,10 +95,9 @@ def point_inputs(name: str) -> tuple[dict[str, int], dict]:
     """The RTL parameters of grid point ``name`` and its program shape (the resource model's
     inputs, :func:`cnn_array.resources.estimate`)."""
     from cnn_array.resources import program_shape
-    from cnn_array.rtl_verify import prepare
+    from cnn_array.rtl_verify import case_params
     case = point_case(name)
-    with tempfile.TemporaryDirectory() as tmp:
-        params = prepare(case, tmp)
+    params = case_params(case)
     return params, program_shape(case, params)
 
 

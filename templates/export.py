@@ -50,7 +50,7 @@ from templates.files import (bias_format, formats_from_dict, formats_to_dict, re
                              save_program)
 from templates.program import BOUNDARY_RULES, Program, grid_boundary, grid_table
 
-__all__ = ["c_header", "export", "EXPORT_FORMAT", "EXPORT_FORMATS", "HEADER", "hex_image", "MANIFEST", "memories",
+__all__ = ["c_header", "export", "export_manifest", "EXPORT_FORMAT", "EXPORT_FORMATS", "HEADER", "hex_image", "MANIFEST", "memories",
            "Memory", "NOT_EXPORTED", "PROGRAM_H5", "read_export", "SCHEMA_VERSION"]
 
 EXPORT_FORMATS = ("hex", "c", "json", "h5")
@@ -350,6 +350,14 @@ def _manifest(program: Program, mems: list[Memory], pruning: dict, formats: tupl
         "not_exported": list(NOT_EXPORTED),
         "files": checksums,
     }
+
+
+def export_manifest(program: Program, formats: tuple[str, ...] = ("json",)) -> dict:
+    """The manifest an export of ``program`` in ``formats`` writes, built in memory (nothing is
+    written; its ``files`` checksums are empty): the memory layout and pruning a tool that maps
+    the program (the RTL parameters, the resource model) reads without an export directory."""
+    mems, pruning = memories(program)
+    return _manifest(program, mems, pruning, tuple(formats), {})
 
 
 def _sha(data: bytes) -> str:

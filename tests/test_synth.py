@@ -75,10 +75,11 @@ def test_model_memories_follow_the_rtl_structure():
     """fig3 on falcon-fpga: per PE 10 u copies + w (600 x 18 each, one block each), 9 lane ROMs
     (900 x 18, one block each), the force memory (1200 x 18, two blocks)."""
     import tempfile
-    from cnn_array.rtl_verify import case_from_scene, prepare
+    from cnn_array.rtl_verify import case_from_scene, case_params, prepare
     case = case_from_scene("fig3-ellipsoid", 1, chip="falcon-fpga")
     with tempfile.TemporaryDirectory() as tmp:
         p = prepare(case, tmp)
+    assert case_params(case) == p                   # what the costs use, computed without the run files
     shape = resources.program_shape(case, p)
     assert shape["u_copies"] == 9 and shape["lane_roms"] == [[18] * 9] * 4
     est = resources.estimate(p, shape)
