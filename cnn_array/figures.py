@@ -64,6 +64,7 @@ def deformation_figure(path: Path, rest: np.ndarray, faces: np.ndarray, u: np.nd
     f_xyz = [_xyz(np.atleast_2d(f))[0] for f in load_forces]
     f_top = max((float(np.linalg.norm(f)) for f in f_xyz), default=0.0) or 1.0
     few = len(f_xyz) <= 3                                    # a load spread over many cells: thin arrows
+    n_ld = min(len(load_cells), len(f_xyz))
     fig = plt.figure(figsize=(12, 7))
     for row, (pts, coloured) in enumerate(((V, False), (P, True))):
         for col, (name, elev, azim) in enumerate(VIEWS):
@@ -73,10 +74,11 @@ def deformation_figure(path: Path, rest: np.ndarray, faces: np.ndarray, u: np.nd
                                                  linewidths=0.2))
             if fixed.size:
                 ax.scatter(*pts[fixed].T, color="k", s=3, depthshade=False)
-            for c, f3 in zip(load_cells, f_xyz):
-                d = 0.2 * size * f3 / f_top                      # the largest force 0.2 x the net's size
-                ax.scatter(*pts[c], color="tab:red", s=30 if few else 6, depthshade=False, zorder=10)
-                ax.quiver(*pts[c], *d, color="tab:red", linewidth=1.8 if few else 0.6, zorder=11)
+            if n_ld:                    # all loads in one marker set and one arrow set (a collection each)
+                at = pts[np.asarray(load_cells, np.int64)[:n_ld]]
+                d = 0.2 * size * np.array(f_xyz[:n_ld]) / f_top  # the largest force 0.2 x the net's size
+                ax.scatter(*at.T, color="tab:red", s=30 if few else 6, depthshade=False, zorder=10)
+                ax.quiver(*at.T, *d.T, color="tab:red", linewidth=1.8 if few else 0.6, zorder=11)
             ax.set_xlim(lo[0] - pad, hi[0] + pad)
             ax.set_ylim(lo[1] - pad, hi[1] + pad)
             ax.set_zlim(lo[2] - pad, hi[2] + pad)
