@@ -25,7 +25,8 @@ import numpy as np
 
 from templates.validate import validate_net
 
-__all__ = ["boundary_vertices", "ellipsoid", "grid_offset", "neighbour_table", "Net", "plane", "ring_angles", "shoe"]
+__all__ = ["boundary_vertices", "ellipsoid", "grid_offset", "MAX_VERTICES", "neighbour_table", "Net", "plane", "ring_angles",
+           "shoe"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -88,10 +89,20 @@ def _grid_faces(rows: int, cols: int, wrap: bool, flip: bool) -> np.ndarray:
     return F[:, ::-1].copy() if flip else F
 
 
-def _check_size(what: str, rows: int, cols: int, min_rows: int, min_cols: int) -> None:
+#: the most vertices a generated net may have (1024 x 1024): a template of a 3-layer net holds
+#: 81 coefficient words per vertex, so this bound keeps a template near a gigabyte
+MAX_VERTICES = 1 << 20
+
+
+def _check_size(what: str, rows: int, cols: int, min_rows: int, min_cols: int) -> tuple[int, int]:
+    """(rows, cols) as ints, or ValueError if not whole numbers, below the minimum or above ``MAX_VERTICES``."""
     if int(rows) != rows or int(cols) != cols or rows < min_rows or cols < min_cols:
         raise ValueError(f"{what}: grid {rows}x{cols} is too small or not integer; "
                          f"give rows >= {min_rows} and cols >= {min_cols}")
+    if int(rows) * int(cols) > MAX_VERTICES:
+        raise ValueError(f"{what}: grid {int(rows)}x{int(cols)} has {int(rows) * int(cols)} vertices, more than the "
+                         f"{MAX_VERTICES} a generated net may have; give fewer rows or cols")
+    return int(rows), int(cols)
 
 
 def _positive(what: str, **values: float) -> None:
@@ -127,7 +138,7 @@ def ellipsoid(rows: int = 20, cols: int = 20, semi_axes: tuple[float, float, flo
     cell-centred rings, whose holes shrink as the rows grow (pole_angle = pi / (2 rows) gives the
     same rings up to rounding). docs/operators.md says what each choice does to the stable step.
     """
-    _check_size("ellipsoid", rows, cols, 2, 3)
+    rows, cols = _check_size("ellipsoid", rows, cols, 2, 3)
     a, b, c = (float(x) for x in semi_axes)
     _positive("ellipsoid", a=a, b=b, c=c)
     if pole_angle is not None:
@@ -214,7 +225,7 @@ def shoe(rows: int = 24, cols: int = 20, length: float = 0.26, width: float = 0.
     ``length`` (x, heel back at x = 0 to toe tip), ``width`` (y, centred) and ``height`` (z, sole
     at z = 0) in metres. Triangles are CCW from outside. Needs rows >= 8, cols >= 6.
     """
-    _check_size("shoe", rows, cols, 8, 6)
+    rows, cols = _check_size("shoe", rows, cols, 8, 6)
     _positive("shoe", length=length, width=width, height=height)
     foot = _TOE_BASE - _BEND_X
     bend = 0.5 * np.pi * _BEND_R
@@ -262,7 +273,7 @@ def plane(rows: int = 21, cols: int = 21, size: tuple[float, float] = (0.1, 0.1)
     default_rng); below 0.25 no triangle can invert, and the nets then hold obtuse triangles.
     Triangles are CCW seen from +z. Columns do not wrap.
     """
-    _check_size("plane", rows, cols, 2, 2)
+    rows, cols = _check_size("plane", rows, cols, 2, 2)
     sx, sy = (float(v) for v in size)
     _positive("plane", sx=sx, sy=sy)
     if diagonal not in ("right", "left", "alternate"):

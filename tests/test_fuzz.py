@@ -31,6 +31,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from cnn_array import budget
 from cnn_array.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -229,7 +230,10 @@ def _contract(argv: list[str]) -> tuple[int | str, list[str]]:
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(path=st.sampled_from(PATHS), value=st.one_of(st.just(...), VALUES))
-def test_mutated_scenes_keep_the_contract(tmp_path, path, value):
+def test_mutated_scenes_keep_the_contract(tmp_path, monkeypatch, path, value):
+    # a mutation may ask for a legitimately long run (a net of 10^5 vertices): the run budget is
+    # lowered below the time limit, so such a run must be refused in one line, not started
+    monkeypatch.setattr(budget, "MAX_SECONDS", LIMIT_S / 3)
     f = tmp_path / "mutated.yaml"
     f.write_text(yaml.safe_dump(_mutate(GOOD_SCENE, path, value)))
     out = tmp_path / "out"

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from templates.meshfile import load_mesh
-from templates.nets import Net, boundary_vertices, ellipsoid, grid_offset, neighbour_table, plane, ring_angles, shoe
+from templates.nets import (MAX_VERTICES, Net, boundary_vertices, ellipsoid, grid_offset, neighbour_table, plane,
+                           ring_angles, shoe)
 from templates.validate import validate_net
 
 BAD = Path(__file__).parent / "data" / "bad_meshes"
@@ -187,6 +188,18 @@ def test_plane_geometry_jitter_and_dims() -> None:
     for bad in ({"jitter": 0.25}, {"diagonal": "up"}, {"dim": 4}, {"size": (0, 1)}):
         with pytest.raises(ValueError, match="plane"):
             plane(4, 4, **bad)
+
+
+@pytest.mark.parametrize("gen", [plane, ellipsoid, shoe])
+def test_generated_nets_are_bounded_and_take_whole_number_sizes(gen) -> None:
+    # a size far beyond memory is refused before anything is allocated, naming the bound
+    with pytest.raises(ValueError, match=f"{gen.__name__}: grid 26919406x20 has 538388120 vertices, more than the "
+                                         f"{MAX_VERTICES}"):
+        gen(26919406.0, 20)
+    with pytest.raises(ValueError, match="not integer"):
+        gen(10.5, 10)
+    net = gen(10.0, 10.0)                                  # YAML may give 10.0: the same net as 10
+    assert net.grid == (10, 10) and net.F.dtype.kind == "i" and np.array_equal(net.V, gen(10, 10).V)
 
 
 def test_neighbour_table_matches_set_construction() -> None:

@@ -160,6 +160,7 @@ scenes/mesh_file_missing.yaml: no_such_mesh.obj
 scenes/mesh_generator_unknown.yaml: generator
 scenes/mesh_missing.yaml: mesh
 scenes/mesh_not_mapping.yaml: mesh
+scenes/mesh_rows_huge.yaml: vertices
 scenes/mesh_rows_one.yaml: mesh
 scenes/mesh_rows_text.yaml: mesh
 scenes/model_unknown.yaml: model

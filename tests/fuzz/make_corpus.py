@@ -121,6 +121,7 @@ def scenes() -> None:
         "mesh_generator_unknown": ("generator: plane", "generator: torus", "generator"),
         "mesh_rows_one": ("rows: 4, cols: 4", "rows: 1, cols: 4", "mesh"),
         "mesh_rows_text": ("rows: 4, cols: 4", "rows: four, cols: 4", "mesh"),
+        "mesh_rows_huge": ("rows: 4, cols: 4", "rows: 26919406.0, cols: 4", "vertices"),
         "mesh_bad_param": ("dim: 3}", "dim: 3, colour: red}", "mesh"),
         "mesh_file_missing": ("mesh: {generator: plane, rows: 4, cols: 4, size: [0.04, 0.04], dim: 3}",
                               "mesh: {file: no_such_mesh.obj}", "no_such_mesh.obj"),
