@@ -107,11 +107,13 @@ def test_late_ticks_hold_the_last_force_and_are_counted():
     r = ServoLoop(model, OMNI, _push(), VirtualCoupling(300.0), normals=UP).run_simulated(350)
     assert all(r.missed[k] for k in slow)
     assert r.deadline_misses == int(r.missed.sum()) >= len(slow)
-    for k in np.flatnonzero(r.missed):
-        assert np.array_equal(r.force[k], r.force[k - 1])   # device output held
+    for k in np.flatnonzero(r.missed):               # planted, or late on a busy host (tick 0 among them)
+        held = r.force[k - 1] if k else np.zeros(3)  # device output held (0 before the first tick)
+        assert np.array_equal(r.force[k], held)
         assert r.compute_s[k] > T
-    fresh = r.force[np.flatnonzero(r.missed) + 1]
-    assert np.any(fresh != r.force[np.flatnonzero(r.missed)])  # a new force comes on the next on-time tick
+    # a new force comes on the next on-time tick after the planted late ones
+    after = [k + 1 for k in sorted(slow) if not r.missed[k + 1]]
+    assert after and any(np.any(r.force[k] != r.force[k - 1]) for k in after)
     # simulated time did not jump: still 1 ms per tick, the model advanced exactly once per tick
     assert np.array_equal(r.t, np.arange(350) * T) and model.dts == [T] * 350
     assert r.summary()["deadline_misses"] == r.deadline_misses
