@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 
 import pytest
 
@@ -122,7 +123,10 @@ def test_place_and_route_reports_fmax(tmp_path, monkeypatch):
     """nextpnr places a 4 x 4 x 2 plane with one PE and one multiplier on an ECP5 LFE5UM-85F and
     reports a positive Fmax; the record of it is what cnnchip run quotes against the chip's clock;
     a part with too few I/O pins for the host interface is reported as not fitting, not as an error."""
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    import platformdirs                     # yowasp's own: its compiled-WASM cache stays where it is
+    monkeypatch.setenv("YOWASP_CACHE_DIR", os.environ.get("YOWASP_CACHE_DIR") or
+                       platformdirs.user_cache_dir("YoWASP", appauthor=False))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))   # cnnchip's synthesis record: this test's own
     scene, chip = point_files("g12-4x4x2-p2k1-s18")
     (tmp_path / "s.yaml").write_text(scene)
     cp = tmp_path / "grid-g12-4x4x2-p2k1-s18.yaml"
