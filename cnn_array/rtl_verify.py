@@ -447,6 +447,7 @@ def _case_params(case: RtlCase) -> tuple[dict, dict[str, int]]:
     """(the export's manifest, the RTL parameters) of ``case``, in memory; refuses what the RTL
     does not implement (``check_supported``)."""
     counts = case.host_words()
+    check_supported(case.program, case.ma, int(counts.max(initial=0)))   # its one line before the export's
     manifest = export_manifest(case.program)
     return manifest, rtl_params(case.program, case.ma, manifest, case.steps, int(counts.sum()),
                                 int(counts.max(initial=0)))

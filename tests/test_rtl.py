@@ -216,6 +216,12 @@ def test_missing_simulator_and_unsupported_programs(monkeypatch, small_run, tmp_
     monkeypatch.undo()
     with pytest.raises(ValueError, match="grid programs only"):
         rv.check_supported(dataclasses.replace(case.program, grid=None), case.ma)
+    # the parameters in memory and the run files refuse it with the same line, before writing anything
+    bad = dataclasses.replace(case, program=dataclasses.replace(case.program, grid=None))
+    for make in (rv.case_params, lambda c: rv.prepare(c, tmp_path / "never")):
+        with pytest.raises(ValueError, match="grid programs only"):
+            make(bad)
+    assert not (tmp_path / "never").exists()
     with pytest.raises(ValueError, match="exceeds the 6 grid columns"):
         rv.check_supported(case.program, dataclasses.replace(case.ma, pes=7))
     with pytest.raises(ValueError, match="not a ratio of small integers"):
