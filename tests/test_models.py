@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 from scipy.integrate import solve_ivp
 
 from cnn_array.chips import load_chip
 from cnn_array.models.exact import ModalSolution, equilibrium
-from cnn_array.models.fixed import FixedModel
+from cnn_array.models.fixed import FixedModel, Taps, ell_taps
 from cnn_array.models.float_discrete import FloatModel
 from cnn_array.problem import build_template, make_program
 from cnn_array.runner import run_scene
@@ -176,3 +177,21 @@ def test_stencil_path_is_bit_identical_to_the_csr_model(name):
     b.advance(sb, steps, cells, words)
     assert np.array_equal(sa.x, sb.x.reshape(sa.x.shape)) and np.array_equal(sa.w, sb.w.reshape(sa.w.shape))
     assert np.array_equal(sa.events_per_cell, sb.events_per_cell)
+
+
+def test_ell_taps_sum_like_the_csr_rows():
+    """The fixed model's tap layout (slots of every row, then each row's remainder) gives the same
+    integer sums as scipy's CSR mat-vec, on rows of uneven length (an irregular mesh: one
+    high-valence row, empty rows)."""
+    rng = np.random.default_rng(5)
+    lens = rng.integers(0, 12, 50)
+    lens[3], lens[7] = 40, 0
+    indptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
+    src = rng.integers(0, 60, indptr[-1]).astype(np.int64)
+    coef = rng.integers(-2 ** 17, 2 ** 17, indptr[-1]).astype(np.int64)
+    e_src, e_coef, r_ptr, r_src, r_coef = ell_taps(Taps(indptr, src, coef))
+    assert e_src.shape == (int(np.median(lens)), 50) and r_ptr[-1] > 0
+    x = rng.integers(-2 ** 17, 2 ** 17, 60).astype(np.int64)
+    rem = np.array([(r_coef[a:b] * x[r_src[a:b]]).sum() for a, b in zip(r_ptr[:-1], r_ptr[1:])], np.int64)
+    want = sp.csr_matrix((coef, src, indptr), shape=(50, 60)).astype(np.int64) @ x
+    assert np.array_equal((e_coef * x[e_src]).sum(axis=0) + rem, want)
