@@ -2,8 +2,9 @@
 
 Runs a ``templates.program.Program`` step by step exactly as the chip computes it (see the
 ``templates.program`` docstring for the step equations). Only non-zero taps are multiplied
-(pruned CSR per cell and layer); ``pruned=False`` runs every tap slot of the unpruned template
-instead, and gives bit-identical words (zero products add nothing).
+(pruned, a CSR row per cell and layer, summed in the ``ell_taps`` layout); ``pruned=False`` runs
+every tap slot of the unpruned template instead, and gives bit-identical words (zero products add
+nothing).
 
 Saturation and wrap events are counted per step and per cell for the accumulator fit, the
 velocity/state cast, and the displacement update u + w.
