@@ -60,7 +60,7 @@ def ell_taps(taps: Taps) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
     """``taps`` as fixed-width slots plus a CSR remainder: (src (K, rows), coef (K, rows), rem
     indptr (rows + 1,), rem src, rem coef). The first K taps of every row (K its median length;
     shorter rows padded with coefficient 0 on source 0) are summed slot by slot over all rows,
-    one long loop per slot (no per-row loop exits: 2x faster than CSR rows on fig3); the taps
+    one long loop per slot (no per-row loop exits: the tap sums 1.6x faster on fig3); the taps
     of a row beyond K (irregular meshes) stay per row. Integer sums: the order is immaterial."""
     lens = np.diff(taps.indptr)
     rows = lens.size
