@@ -443,14 +443,14 @@ def lane_images(prog: Program, params: dict[str, int], rom: np.ndarray, ntaps: n
     return out
 
 
-def _case_params(case: RtlCase) -> tuple[dict, dict[str, int]]:
-    """(the export's manifest, the RTL parameters) of ``case``, in memory; refuses what the RTL
-    does not implement (``check_supported``)."""
+def _case_params(case: RtlCase) -> tuple[dict, dict[str, int], np.ndarray]:
+    """(the export's manifest, the RTL parameters, the host words per step) of ``case``, in
+    memory; refuses what the RTL does not implement (``check_supported``)."""
     counts = case.host_words()
     check_supported(case.program, case.ma, int(counts.max(initial=0)))   # its one line before the export's
     manifest = export_manifest(case.program)
     return manifest, rtl_params(case.program, case.ma, manifest, case.steps, int(counts.sum()),
-                                int(counts.max(initial=0)))
+                                int(counts.max(initial=0))), counts
 
 
 def case_params(case: RtlCase) -> dict[str, int]:
@@ -463,8 +463,7 @@ def prepare(case: RtlCase, run_dir: str | os.PathLike) -> dict[str, int]:
     """Write the export and the run files of ``case`` into ``run_dir``; returns the parameters."""
     out = Path(run_dir)
     prog = case.program
-    counts = case.host_words()
-    manifest, params = _case_params(case)               # refused before anything is written
+    manifest, params, counts = _case_params(case)       # refused before anything is written
     out.mkdir(parents=True, exist_ok=True)
     export(prog, out, formats=("hex", "json"))
     rom, ntaps = tap_lists(prog, manifest)

@@ -79,13 +79,13 @@ class ExactLevel(Level):
         if state.engine is None:
             state.engine = ModalSolution(p.template, p.damping)
         ms = state.engine
-        spec = [(int(c), f, prof) for c, f, prof in zip(loads.cells, loads.force, loads.profiles)]
-        tu = np.array([ms.displacement(k * p.h, spec)[:, rc] for k in at]).reshape(at.size, p.n_layers, rc.size)
+        mf = ms.modal_forces([(int(c), f, prof) for c, f, prof in zip(loads.cells, loads.force, loads.profiles)])
+        tu = np.array([ms.response(k * p.h, mf)[:, rc] for k in at]).reshape(at.size, p.n_layers, rc.size)
         state.steps += steps
         T = state.steps * p.h
         eps = 1e-6 * T
-        state.x[:] = ms.displacement(T, spec)
-        state.w[:] = p.h * (ms.displacement(T + eps, spec) - ms.displacement(T - eps, spec)) / (2 * eps)
+        state.x[:] = ms.response(T, mf)
+        state.w[:] = p.h * (ms.response(T + eps, mf) - ms.response(T - eps, mf)) / (2 * eps)
         return Trace(steps, at, tu, None, rc)
 
     def settle(self, state: State, loads: Loads) -> bool:

@@ -112,9 +112,10 @@ class ModalSolution:
         c2 = -qp0 - c1
         return np.real(np.imag(H * np.exp(1j * om * t)) + c1 * np.exp(l1 * t) + c2 * np.exp(l2 * t))
 
-    def _modal_forces(self, loads: list) -> list[tuple[np.ndarray, dict]]:
-        """(modal force (modes,) N, profile) of ``loads``, loads with the same profile summed: a
-        load enters through the mode-shape rows of its own cell's free layers only."""
+    def modal_forces(self, loads: list) -> list[tuple[np.ndarray, dict]]:
+        """(modal force (modes,) N, profile) of ``loads`` [(cell, force (L,), profile dict)], loads
+        with the same profile summed: a load enters through the mode-shape rows of its own cell's
+        free layers only. Build once per load schedule and pass to ``response``."""
         L, n = self.t.n_layers, self.t.n_cells
         row = np.cumsum(self.free) - 1                      # flat (layer, cell) index -> free row
         groups: dict[tuple, tuple[np.ndarray, dict]] = {}
@@ -131,9 +132,13 @@ class ModalSolution:
 
     def displacement(self, t: float, loads: list) -> np.ndarray:
         """u(t) (L, n) m for loads [(cell, force (L,), profile dict)] starting from rest at t = 0."""
+        return self.response(t, self.modal_forces(loads))
+
+    def response(self, t: float, forces: list[tuple[np.ndarray, dict]]) -> np.ndarray:
+        """u(t) (L, n) m from rest at t = 0 under ``forces`` = ``modal_forces(loads)``."""
         L, n = self.t.n_layers, self.t.n_cells
         q = np.zeros_like(self.w2)
-        for fk, prof in self._modal_forces(loads):
+        for fk, prof in forces:
             kind = prof.get("kind", "step")
             if kind == "step":
                 q += fk * self._unit_step(t)
