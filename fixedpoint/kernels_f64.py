@@ -23,10 +23,33 @@ from fixedpoint.modes import (
     SATURATE_SYM, TOWARD_ZERO, WRAP,
 )
 
-__all__ = ["cast_any", "cast_f64", "EXACT_F64", "fit_any", "fit_f64", "rescale_any", "round_scaled"]
+__all__ = ["cast_any", "cast_f64", "EXACT_F64", "fit_any", "fit_f64", "pow2", "rescale_any", "round_scaled"]
 
 #: magnitude below which every raw word and intermediate sum must stay for exact float64 words
 EXACT_F64 = float(2 ** 52)
+
+
+_TWO_M62 = 2.0 ** -62
+
+
+@njit(cache=True, inline="always")
+def _pow2_half(k):
+    """Exactly 2.0**k for an integer |k| <= 62: a shift and a conversion (times the constant
+    2**-62 for k < 0; no division, whose zero check would be a branch the loop keeps)."""
+    return np.float64(np.int64(1) << (k + 62)) * _TWO_M62 if k < 0 else np.float64(np.int64(1) << k)
+
+
+@njit(cache=True, inline="always")
+def pow2(k):
+    """Exactly 2.0**k for an integer |k| <= 124 (any shift between words of up to 64 bits).
+
+    ``2.0 ** k`` with a run-time integer k compiles to a multiply loop, which stays inside the
+    caller's loops and stops them vectorising (15x slower on a rounding loop); these few
+    instructions hoist out of the loop instead, and a constant k folds to a constant. The two
+    halves are each exact and their product is a power of two, so exact too.
+    """
+    h = k >> 1
+    return _pow2_half(h) * _pow2_half(k - h)
 
 
 @njit(cache=True)
@@ -56,9 +79,9 @@ def fit_f64(v, lo, hi, wbits, omode):
         lo = -hi
     if omode == WRAP:
         if v > hi or v < lo:
-            m = 2.0 ** wbits
+            m = pow2(wbits)
             if lo < 0:
-                half = 2.0 ** (wbits - 1)
+                half = pow2(wbits - 1)
                 return v - m * np.floor((v + half) / m), EV_WRAPPED
             return v - m * np.floor(v / m), EV_WRAPPED
         return v, EV_NONE
@@ -69,9 +92,9 @@ def fit_f64(v, lo, hi, wbits, omode):
 @njit(cache=True)
 def cast_f64(raw, d, lo, hi, wbits, rmode, omode):
     """Drop ``d`` fractional bits of float64 word ``raw`` (any sign of d) with rounding, then fit."""
-    if d > 0:
-        return fit_f64(round_scaled(raw * 2.0 ** -d, raw < 0, rmode), lo, hi, wbits, omode)
-    return fit_f64(raw * 2.0 ** -d, lo, hi, wbits, omode)
+    t = raw * pow2(-d)
+    # one fit on a select, not one per branch: with a run-time d the loop stays vectorisable
+    return fit_f64(round_scaled(t, raw < 0, rmode) if d > 0 else t, lo, hi, wbits, omode)
 
 
 
@@ -113,7 +136,7 @@ def _fit_any(v, lo, hi, wbits, omode):
 def _rescale_any(raw, d, rmode):
     if isinstance(raw, types.Float):
         def f64(raw, d, rmode):
-            return round_scaled(raw * 2.0 ** -d, raw < 0, rmode) if d > 0 else raw * 2.0 ** -d
+            return round_scaled(raw * pow2(-d), raw < 0, rmode) if d > 0 else raw * pow2(-d)
         return f64
 
     def i64(raw, d, rmode):

@@ -21,7 +21,7 @@ from hypothesis import given, settings, strategies as st
 from numba import njit
 
 from fixedpoint.kernels import cast_word, round_shift
-from fixedpoint.kernels_f64 import EXACT_F64, cast_f64, round_scaled
+from fixedpoint.kernels_f64 import EXACT_F64, cast_f64, pow2, round_scaled
 from fixedpoint.modes import OVERFLOW, ROUNDING
 
 LIM = 2 ** 52                       # every magnitude stays strictly below this
@@ -113,6 +113,24 @@ def _sweep() -> tuple[np.ndarray, ...]:
     raw, wb, sg, d = raw.ravel(), np.repeat(wb, n), np.repeat(sg, n), np.repeat(d, n)
     keep = np.abs(raw) < LIM >> np.maximum(-d, 0)                # inside the claim (edge columns may leave it)
     return raw[keep], d[keep], wb[keep], sg[keep]
+
+
+@njit(cache=True)
+def _pow2_all(ks):
+    out = np.empty(ks.size)
+    for i in range(ks.size):
+        out[i] = pow2(ks[i])
+    return out
+
+
+def test_pow2_is_exact_over_every_shift_between_64_bit_words():
+    """``pow2`` (the loop-free 2**k of the run-time format kernels) against math.ldexp, compiled
+    with k as run-time values, and through Python."""
+    import math
+    ks = np.arange(-124, 125, dtype=np.int64)
+    ref = np.array([math.ldexp(1.0, int(k)) for k in ks])
+    assert np.array_equal(_pow2_all(ks), ref)
+    assert all(pow2.py_func(int(k)) == r for k, r in zip(ks, ref))
 
 
 def test_exact_bound_is_2_to_52():
