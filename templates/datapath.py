@@ -15,6 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum
 
+import numpy as np
+
 from fixedpoint.modes import overflow_code, rounding_code
 
 __all__ = ["Boundary", "Datapath", "datapath", "remainder_widths", "KIND_CHUA_YANG", "KIND_FORWARD", "KIND_FSR", "KIND_SYMPLECTIC",
@@ -121,6 +123,12 @@ class Datapath:
         the tuple kernels unpack, in this order."""
         return (self.sh_u, self.sh_w, self.d, self.dv, self.s_lo, self.s_hi, self.s_bits, self.v_lo,
                 self.v_hi, self.v_bits, self.a_lo, self.a_hi, self.a_bits, self.one)
+
+    def run_time(self) -> tuple[tuple, np.int64]:
+        """(``consts`` as int64, dither seed as int64): the run-time argument of the compiled step
+        loops, which freeze only ``modes`` and the noise-shaping flags (one numba type for every
+        word length, so one compiled loop serves them all)."""
+        return tuple(np.int64(v) for v in self.consts), np.int64(self.seed)
 
 
 def remainder_widths(d: int, dv: int) -> tuple[int, int]:

@@ -10,8 +10,9 @@ repeat a cell.
 
 Seeded random programs against the CSR model run in the conformance suite
 (tests/test_conformance.py, the same seeds as here); this file holds the hand-built programs,
-which combine several properties each (every distinct arithmetic compiles its own stencil kernel,
-a few seconds cold).
+which combine several properties each. The word formats are run-time values of the kernel, so
+programs that differ only in word lengths share one compiled kernel (each set of modes and
+layout flags compiles its own, about 12 s cold).
 """
 from __future__ import annotations
 
@@ -335,6 +336,29 @@ def test_kernel_variants_differ_in_numbas_cache_key(monkeypatch):
         assert m._run.targetoptions["parallel"] is flag
     keys = [m._run._cache._index_key((), m._run.targetctx.codegen()) for m in (serial, par)]
     assert keys[0] != keys[1]
+
+
+def test_word_lengths_share_one_compiled_kernel_and_each_gives_the_csr_words():
+    """Formats are run-time values: three arithmetics of the same modes (different state, velocity,
+    coefficient and accumulator widths, so different shifts, ranges and the one-word) run one
+    compiled kernel, and each still gives the CSR model's words and events. Seeded loads make
+    the words move and saturate."""
+    from fixedpoint.format import Format
+    base = load_chip("falcon-fpga").formats
+    net = plane(5, 6, (0.05, 0.04), jitter=0.1, seed=7, dim=3)
+    runs = []
+    for sb, vb, cb, acc in ((18, 22, 16, 48), (14, 16, 12, 40), (24, 30, 20, 52)):
+        f = dataclasses.replace(base, state=Format(sb, sb - 4), velocity=Format(vb, vb - 4), coef=Format(cb, cb - 2),
+                                acc_bits=acc)
+        prog = _net_program(net, f, fixed=[0])
+        rng = np.random.default_rng(sb)
+        cells = np.array([7, 20], np.int64)
+        words = rng.integers(-(1 << (sb - 1)), 1 << (sb - 1), (12, 2, prog.n_layers)).astype(np.int64)
+        sm, _ = _compare(prog, 12, cells, words)
+        runs.append((prog.datapath.consts, sm))
+    assert len({c for c, _ in runs}) == 3                   # three different formats ...
+    assert len({sm.layout for _, sm in runs}) == 1 and all(sm.f64 for _, sm in runs)
+    assert len({id(sm._run) for _, sm in runs}) == 1       # ... one compiled kernel
 
 
 _KEY = """

@@ -32,7 +32,7 @@ from cnn_array.models.fixed import FixedModel, FixedState, gather_rows, load_arr
 from fixedpoint.kernels import dither_offset, ef_remainder, quantize_scaled
 from fixedpoint.kernels_f64 import EXACT_F64, cast_any, fit_any, rescale_any
 from fixedpoint.modes import EV_NONE
-from templates.datapath import KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, Boundary, Datapath
+from templates.datapath import KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, Boundary
 from templates.program import Program, grid_boundary, register_cell
 
 __all__ = ["BLOCK", "PARALLEL_CELLS", "StencilModel"]
@@ -199,14 +199,19 @@ def _copy_remainders(src, dst, R, C, into):
 
 
 @cache
-def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
-    """Compile the stencil step loop for one program's ``Datapath`` (modes and formats frozen in).
+def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool, narrow: bool):
+    """Compile the stencil step loop for one set of compile-time choices.
 
-    ``f64`` selects float64 words (exact under the bound the caller checked) or int64 words. The
-    word formats are constants too: shift amounts and ranges fold into the code (4x faster than
-    runtime parameters). ``layout`` = (per-cell self coefficients, a bias plane, accumulator fit
-    needed, fit of the u increment needed) removes branches and work a program does not need.
-    One specialisation per chip arithmetic, cell kind, back end and layout.
+    ``modes`` = ``Datapath.modes`` (cell kind, rounding, overflow, accumulator overflow codes) and
+    ``noise`` = (error feedback, dither) are frozen in: they choose branches. ``f64`` selects
+    float64 words (exact under the bound the caller checked) or int64 words. ``layout`` = (per-cell
+    self coefficients, a bias plane, accumulator fit needed, fit of the u increment needed) removes
+    branches and work a program does not need; ``narrow``: every state and velocity word fits 32
+    bits (int32 conversions in pack and unpack). The word formats (shifts, ranges, widths) and the
+    dither seed are run-time values (``Datapath.consts`` in the kernel's constants): every word
+    length of a study runs the same compiled loop. They cost nothing there, because the format
+    helpers' powers of two are shifts that hoist out of the loops (``fixedpoint.kernels_f64.pow2``).
+    One specialisation per cell kind and modes, back end and layout.
 
     The closure holds plain values only and calls module-level helpers: numba's on-disk cache keys
     a closure on the pickles of its cell values, and a dispatcher among them (its pickle carries a
@@ -214,19 +219,12 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
     checks the key).
     """
     word = np.float64 if f64 else np.int64
-    kind, rmode, omode, acc_omode = dp.modes
-    sh_u, sh_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = dp.consts
-    sc_u, sc_w = 1 << sh_u, 1 << sh_w         # both >= 0: the accumulator has the finest binary point
+    kind, rmode, omode, acc_omode = modes
+    ef, dither = noise
+    shaped = ef or dither
     has_self_plane, has_bias, acc_check, du_check = layout
     modes = (rmode, omode, acc_omode)
     checks = (acc_check, du_check)
-    shaped, ef, dither, seed = dp.shaped, dp.ef, dp.dither, dp.seed
-    # shifts as multiplies by powers of two (exact in both back ends; an int64 multiply by a
-    # power-of-two constant compiles to the shift)
-    c = (word(sc_u), word(sc_w), d, dv, word(s_lo), word(s_hi), s_bits, word(v_lo), word(v_hi), v_bits,
-         word(a_lo), word(a_hi), a_bits, word(one))
-    one = word(one)
-    narrow = max(s_bits, v_bits) <= 32      # int32 conversions in pack/unpack (see _pack)
 
     @njit(cache=True, parallel=parallel, fastmath={"contract"} if f64 else False)
     def run(steps, geom, consts, bufs, io, loads, events, trace):
@@ -243,9 +241,15 @@ def _kernel(dp: Datapath, f64: bool, layout: tuple, parallel: bool):
         written into held's (u, v) after the steps; one call per haptic tick."""
         shape, blk, c_lo, c_hi, rrule, crule, r0, r1 = geom
         L, R2, P = shape
-        # the program's constant arrays, packed in three (``StencilModel._pack_consts``: one
+        # the program's constants, packed in a few groups (``StencilModel._pack_consts``: one
         # argument each costs the dispatcher about 0.2 us per call)
-        ints, wconst, planes, self_const = consts
+        ints, wconst, planes, self_const, fmt, seed = consts
+        # the formats (Datapath.consts); shifts as multiplies by powers of two (exact in both back
+        # ends; sh_u, sh_w >= 0: the accumulator has the finest binary point)
+        sh_u, sh_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one_raw = fmt
+        c = (word(np.int64(1) << sh_u), word(np.int64(1) << sh_w), d, dv, word(s_lo), word(s_hi), s_bits,
+             word(v_lo), word(v_hi), v_bits, word(a_lo), word(a_hi), a_bits, word(one_raw))
+        one = word(one_raw)
         h = ints[:_HEAD]
         pl_start, pl_streamed, pl_row = ints[h[0]:h[1]], ints[h[1]:h[2]], ints[h[2]:h[3]]
         pl_q, pl_off = ints[h[3]:h[4]], ints[h[4]:h[5]]
@@ -633,7 +637,9 @@ class StencilModel:
         self._load_cache: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         shaped = self.dp.shaped                              # both fits always checked (_cell_shaped)
         self.layout = (has_self_plane, has_bias, shaped or acc_max > self.dp.a_hi, shaped or self._du_may_overflow())
-        self._run = _kernel(self.dp, self.f64, self.layout, self.parallel)
+        f = prog.formats
+        self._run = _kernel(self.dp.modes, (self.dp.ef, self.dp.dither), self.f64, self.layout, self.parallel,
+                            max(f.state.word_bits, f.vel.word_bits) <= 32)
         # the kernel's argument groups that do not change between calls
         self._geom = (self.shape, self.block, self.span[0], self.span[1], self.rrule, self.crule, *self.rows_run)
         self._consts = self._pack_consts()
@@ -654,10 +660,11 @@ class StencilModel:
                              math.ldexp(prog.u_scale, -f.vel.frac_bits), float(prog.h))
 
     def _pack_consts(self) -> tuple:
-        """The kernel's constant arrays in three: int64 parts (a header of _HEAD offsets: the
-        bounds of the _N_PARTS plan, bundle, mask and still-cell arrays that follow it, then the
-        bounds of the three parts of the word array), the words (register taps, self and bias
-        planes) and the coefficient planes."""
+        """The kernel's constants: int64 parts (a header of _HEAD offsets: the bounds of the
+        _N_PARTS plan, bundle, mask and still-cell arrays that follow it, then the bounds of the
+        three parts of the word array), the words (register taps, self and bias planes), the
+        coefficient planes, the self coefficient, the formats (``Datapath.consts``) and the
+        dither seed."""
         ints = [self.pl_start, self.pl_streamed, self.pl_row, self.pl_q, self.pl_off, self.bn_dst, self.bn_q,
                 self.bn_off, self.bn_row, self.bn_set, self.lay_set, self.live_mask, self.still_k, self.still_start]
         words = [self.pl_value, self.self_plane, self.bias]
@@ -665,7 +672,7 @@ class StencilModel:
         head = np.concatenate([np.cumsum([0] + [a.size for a in ints]) + _HEAD, np.cumsum([0] + [a.size for a in words])])
         packed = np.concatenate([head] + [np.asarray(a, np.int64).ravel() for a in ints]).astype(np.int64)
         wconst = np.concatenate([np.asarray(a).ravel() for a in words]).astype(self.pl_value.dtype)
-        return packed, wconst, self.planes, self.self_const
+        return (packed, wconst, self.planes, self.self_const, *self.dp.run_time())
 
     @staticmethod
     def _taps(prog: Program, P: int) -> list[tuple]:
