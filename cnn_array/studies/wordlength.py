@@ -69,9 +69,9 @@ MAX_PASSES = 4
 MAX_POLISH = 8
 GROW_BITS = 2
 MIN_FRAC = 2             # the narrowest word keeps this many fractional bits
-# the fixed level's CSR back end: the same words as the stencil back end `cnnchip run` takes (the
-# conformance suite), compiled once for every word length where the stencil compiles per arithmetic
-BACKEND = "csr"
+# the fixed level's back end `cnnchip run` takes (the stencil one on a grid): its word formats are
+# run-time values, so one compiled kernel serves every word length of the search
+BACKEND = "auto"
 
 
 def chip_yaml(base, fm, header: list[str]) -> str:
@@ -197,7 +197,7 @@ class Search:
         from haptics.loop import ServoLoop
         out = self._haptic_coupling(sc, chip_path)
         dev = self.device
-        model = ChipDeformationModel.from_scene(sc, chip_path, "fixed", f_max_N=dev.max_force_N, backend="csr")
+        model = ChipDeformationModel.from_scene(sc, chip_path, "fixed", f_max_N=dev.max_force_N, backend=BACKEND)
         traj = scene_trajectory(model, "pull", out["vertex"])
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)      # the passivity verdict is recorded, not printed
