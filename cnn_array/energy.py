@@ -96,8 +96,8 @@ def cycle_counts(problem, chip, steps: int) -> StepCounts:
 def closed_form_counts(problem, chip, steps: int) -> StepCounts:
     """The same counts without running the cycle model: the closed-form step (``microarch.step_cycles``)
     and the host's write rule (``rtl_verify.RtlCase.host_words``). Equal to ``cycle_counts`` for an
-    untiled grid program (``tests/test_energy.py``); a sweep over many arithmetics uses it because it
-    runs no steps at all (and the cycle model compiles once per chip configuration and set of modes)."""
+    untiled grid program (``tests/test_energy.py``); a sweep over many arithmetics uses it because the
+    cycle model compiles once per arithmetic."""
     from cnn_array.microarch import step_cycles
     from cnn_array.rtl_verify import case_from_problem
     prog, ma = problem.program, chip.microarch

@@ -12,9 +12,9 @@ summed in a 64-bit guard accumulator seeded with the bias, fitted, rounded and w
 exactly as the pipeline's accumulate and round/saturate stages do. The step closes with the
 pipeline drain (D - 1), the barrier and the bank swap.
 
-The cell kind and the rounding/overflow modes (the program's ``Datapath.modes``) are frozen in
-as compile-time constants (``walker``), the word formats are a run-time argument: one
-specialisation per set of modes, integrator and chip configuration, whatever the word lengths.
+The cell kind, the rounding/overflow modes and the word formats (the program's ``Datapath``)
+are frozen in as compile-time constants (``walker``): one specialisation per chip arithmetic and
+integrator.
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ from fixedpoint.kernels import cast_word, dither_offset, ef_remainder, fit_word
 from fixedpoint.modes import EV_NONE
 from cnn_array.cycle.schedule import TAP_INPUT, TAP_SELF
 from cnn_array.models.fixed import record_trace
-from templates.datapath import KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC
+from templates.datapath import KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, Datapath
 
 __all__ = ["F_BARRIER", "F_COMPUTE", "F_EVENTS", "F_FILL", "F_HALO", "F_HOST", "F_HWORDS", "F_IMBAL", "F_MACS",
            "F_TOTAL", "F_TSTALL", "FIELDS", "walker"]
@@ -40,27 +40,24 @@ FIELDS = ("total", "compute", "template_stall", "fill", "halo", "barrier", "host
 
 
 @cache
-def walker(modes: tuple, noise: tuple, K: int, W: int, streamed: bool):
-    """The compiled walk for one set of compile-time choices: ``modes`` = ``Datapath.modes``
-    (cell kind, rounding, overflow, accumulator overflow), ``noise`` = (error feedback, dither),
-    K, W and whether coefficients stream (the packet arithmetic divides by K). The word formats
-    (``Datapath.consts``) and the dither seed are the run-time argument ``fmt``: every word length
-    of a chip configuration walks the same compiled code, as in the stencil back end.
+def walker(dp: Datapath, K: int, W: int, streamed: bool):
+    """The compiled walk for one program's ``Datapath`` (modes, shifts and word ranges fold into
+    the code as constants); so do K, W and whether coefficients stream (the packet arithmetic
+    divides by K). One specialisation per chip configuration and integrator, the same rule as
+    the stencil back end of the functional model.
     """
-    kind, rmode, omode, acc_omode = modes
-    ef, dither = noise
+    kind, rmode, omode, acc_omode = dp.modes
+    sh_u, sh_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = dp.consts
+    ef, dither, seed = dp.ef, dp.dither, dp.seed
 
     @njit(cache=True)
-    def walk(steps, k0, fmt, sched, coefs, state, loads, timing, recs, trace, ev_cell):
+    def walk(steps, k0, sched, coefs, state, loads, timing, recs, trace, ev_cell):
         """Advance ``steps`` steps in place on state = (x, w, force, last_words, e), e (2, L, n) the
         error-feedback remainders (used with ``Datapath.ef``, read and written by the update stage
-        like x and w); ``k0`` the steps done before this call (the dither's step index); ``fmt`` =
-        (``Datapath.consts``, dither seed); fill the records
+        like x and w); ``k0`` the steps done before this call (the dither's step index); fill the records
         recs = (rec (steps, FIELDS), states x, w after each step or empty); sched = (n_taps,
         tap_kind, tap_q, tap_s, nbr, fixed, pe_ptr, pe_cell); coefs = (coef_words, input_coef,
         bias); timing = (halo, fill, barrier, bus latency, bus words per cycle)."""
-        consts, seed = fmt
-        sh_u, sh_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = consts
         n_taps, tap_kind, tap_q, tap_s, nbr, fixed, pe_ptr, pe_cell = sched
         coef_words, input_coef, bias = coefs
         x, w, force, last_words, e_reg = state

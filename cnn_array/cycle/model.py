@@ -98,9 +98,8 @@ class CycleModel:
         rec = np.zeros((steps, len(FIELDS)), np.int64)
         rx = np.zeros((steps if record_states else 0, L, n), np.int64)
         rw = np.zeros_like(rx)
-        walker(s.dp.modes, (s.dp.ef, s.dp.dither), int(ma.multipliers_per_pe), int(ma.template_words_per_cycle),
-               bool(s.streamed))(
-            steps, int(state.steps), s.dp.run_time(), self._sched, (s.coef_words, p.input_coef, p.bias),
+        walker(s.dp, int(ma.multipliers_per_pe), int(ma.template_words_per_cycle), bool(s.streamed))(
+            steps, int(state.steps), self._sched, (s.coef_words, p.input_coef, p.bias),
             (state.x, state.w, state.force, state.last_words, state.e),
             (lc, lw), (s.halo_cycles, s.fill_cycles, ma.barrier_cycles, ma.bus_latency_cycles,
                        float(ma.bus_words_per_cycle)),
