@@ -5,12 +5,14 @@ Public contract: ``Format``, ``quantize``, ``to_float``, ``cast``, ``mul``, ``ad
 ``fixedpoint.kernels``.
 """
 from fixedpoint import numba_cache as _numba_cache
-from fixedpoint import threads as _threads
-from fixedpoint.format import Format, storage_dtype
-from fixedpoint.modes import OVERFLOW, ROUNDING, overflow_code, rounding_code
-from fixedpoint.ops import OverflowStats, add, add_format, cast, mul, mul_format, quantize, to_float
 
-_numba_cache.install()
+_numba_cache.install()      # before any kernel below is decorated (a dispatcher takes its cache stamp then)
+
+from fixedpoint import threads as _threads  # noqa: E402
+from fixedpoint.format import Format, storage_dtype  # noqa: E402
+from fixedpoint.modes import OVERFLOW, ROUNDING, overflow_code, rounding_code  # noqa: E402
+from fixedpoint.ops import OverflowStats, add, add_format, cast, mul, mul_format, quantize, to_float  # noqa: E402
+
 _threads.install()
 
 __all__ = [

@@ -1,4 +1,4 @@
-"""Make numba's on-disk cache safe for concurrent processes (sweep workers, parallel test runs).
+"""Make numba's on-disk cache safe for concurrent processes and fresh after a helper changes.
 
 numba's ``IndexDataCacheFile.save`` reads the index, picks the first free data-file number,
 rewrites the index and writes the data, with no lock. Two processes compiling *different*
@@ -9,11 +9,21 @@ specialisation's machine code (seen here as "NRT_adapt_ndarray_to_python: descr 
 ``load`` in an exclusive / shared ``fcntl`` lock on a ``.lock`` file beside the index, so the
 read-modify-write is atomic across processes. Imported once by ``fixedpoint``; a no-op where
 ``fcntl`` does not exist.
+
+Freshness: numba checks a cached kernel against its own source file only, but a kernel compiles
+the helpers it calls (``fixedpoint.kernels``, ``cnn_array.halo``, ...) and the constants it
+reads into its machine code. After an edit or a ``git pull`` that changes a helper and not its
+caller, the cached caller would keep the old helper: a stale result, or a 4x slower one as met
+on 2026-12-24. ``install`` adds a digest of ``HELPER_FILES`` to the source stamp of the project's
+kernels that may call them, so a change to any of them recompiles those kernels (``tests/test_numba_cache.py``
+checks the list against the kernels' cross-file calls).
 """
 from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
+from pathlib import Path
 
 try:
     import fcntl
@@ -22,9 +32,37 @@ except ImportError:  # pragma: no cover - not on this platform
 
 from numba.core import caching
 
-__all__ = ["install"]
+__all__ = ["HELPER_FILES", "helpers_digest", "install"]
 
 _PATCHED = "_cnnchip_locked"
+_ROOT = Path(__file__).resolve().parents[1]
+# kernels that may compile helpers in (haptics and bench kernels call none, and may be decorated
+# before fixedpoint is imported; so may cnn_array/halo.py's, which calls none either)
+_STAMPED_DIRS = ("fixedpoint", "templates", "cnn_array", "tests")
+_SELF_CONTAINED = ("cnn_array/halo.py",)
+#: files whose numba functions or constants other files' kernels compile in (relative to the
+#: project root): the helpers and the mode, kind and tap codes
+HELPER_FILES = ("fixedpoint/kernels.py", "fixedpoint/kernels_f64.py", "fixedpoint/modes.py", "cnn_array/halo.py",
+                "cnn_array/models/fixed.py", "templates/datapath.py", "cnn_array/cycle/schedule.py")
+
+
+@functools.cache
+def helpers_digest() -> str:
+    """sha256 of the ``HELPER_FILES`` (path and contents), computed once per process."""
+    h = hashlib.sha256()
+    for rel in HELPER_FILES:
+        h.update(rel.encode())
+        h.update((_ROOT / rel).read_bytes())
+    return h.hexdigest()
+
+
+def _stamped(path: str) -> bool:
+    """Whether a kernel in ``path`` gets the helpers' digest in its cache stamp."""
+    try:
+        rel = Path(path).resolve().relative_to(_ROOT)
+    except ValueError:
+        return False
+    return rel.parts[0] in _STAMPED_DIRS and rel.as_posix() not in _SELF_CONTAINED
 
 
 @contextlib.contextmanager
@@ -37,8 +75,27 @@ def _locked(index_path: str, exclusive: bool):
             fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
 
 
+def _install_stamp() -> None:
+    """Add ``helpers_digest`` to the source stamp of this project's kernels (idempotent)."""
+    mixin = caching._SourceFileBackedLocatorMixin
+    if getattr(mixin, _PATCHED, False):
+        return
+    stamp = mixin.get_source_stamp
+
+    @functools.wraps(stamp)
+    def stamp_with_helpers(self):
+        own = stamp(self)
+        return (own, helpers_digest()) if _stamped(self._py_file) else own
+
+    mixin.get_source_stamp = stamp_with_helpers
+    setattr(mixin, _PATCHED, True)
+
+
 def install() -> None:
-    """Wrap numba's cache index read-modify-write in a file lock (idempotent)."""
+    """Add the helpers' digest to this project's kernels' cache stamps, and wrap numba's cache
+    index read-modify-write in a file lock (idempotent). Call before any project kernel is
+    decorated: a dispatcher takes its stamp when it is created."""
+    _install_stamp()
     cls = caching.IndexDataCacheFile
     if fcntl is None or getattr(cls, _PATCHED, False):
         return
