@@ -136,7 +136,8 @@ def _fit_any(v, lo, hi, wbits, omode):
 def _rescale_any(raw, d, rmode):
     if isinstance(raw, types.Float):
         def f64(raw, d, rmode):
-            return round_scaled(raw * pow2(-d), raw < 0, rmode) if d > 0 else raw * pow2(-d)
+            t = raw * pow2(-d)
+            return round_scaled(t, raw < 0, rmode) if d > 0 else t
         return f64
 
     def i64(raw, d, rmode):

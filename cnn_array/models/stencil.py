@@ -209,9 +209,10 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
     branches and work a program does not need; ``narrow``: every state and velocity word fits 32
     bits (int32 conversions in pack and unpack). The word formats (shifts, ranges, widths) and the
     dither seed are run-time values (``Datapath.consts`` in the kernel's constants): every word
-    length of a study runs the same compiled loop. They cost nothing there, because the format
-    helpers' powers of two are shifts that hoist out of the loops (``fixedpoint.kernels_f64.pow2``).
-    One specialisation per cell kind and modes, back end and layout.
+    length of a study runs the same compiled loop (the format helpers' powers of two are shifts that
+    hoist out of the loops, ``fixedpoint.kernels_f64.pow2``; the values held in registers cost the
+    one-thread second-order step 8-11 %, docs/performance.md). One specialisation per cell kind
+    and modes, back end and layout.
 
     The closure holds plain values only and calls module-level helpers: numba's on-disk cache keys
     a closure on the pickles of its cell values, and a dispatcher among them (its pickle carries a
@@ -637,9 +638,8 @@ class StencilModel:
         self._load_cache: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         shaped = self.dp.shaped                              # both fits always checked (_cell_shaped)
         self.layout = (has_self_plane, has_bias, shaped or acc_max > self.dp.a_hi, shaped or self._du_may_overflow())
-        f = prog.formats
         self._run = _kernel(self.dp.modes, (self.dp.ef, self.dp.dither), self.f64, self.layout, self.parallel,
-                            max(f.state.word_bits, f.vel.word_bits) <= 32)
+                            max(self.dp.s_bits, self.dp.v_bits) <= 32)
         # the kernel's argument groups that do not change between calls
         self._geom = (self.shape, self.block, self.span[0], self.span[1], self.rrule, self.crule, *self.rows_run)
         self._consts = self._pack_consts()
