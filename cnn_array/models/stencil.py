@@ -135,34 +135,59 @@ def _out(v, one, kind):
 
 
 @njit(cache=True, inline="always")
+def _cell_w(b0, wo, sc, modes, c, acc_check):
+    """New velocity word of a second-order cell from its tap sum b0, old w word and self
+    coefficient, and its event count (accumulator fit, w cast): the first half of ``_cell``."""
+    rmode, omode, acc_omode = modes
+    sc_u, sc_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = c
+    a = b0 * sc_u + (sc * wo) * sc_w
+    e1 = EV_NONE
+    if acc_check:
+        a, e1 = fit_any(a, a_lo, a_hi, a_bits, acc_omode)
+    nw, e2 = cast_any(a, d, v_lo, v_hi, v_bits, rmode, omode)
+    return nw, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE)
+
+
+@njit(cache=True, inline="always")
+def _cell_x(xo, v, modes, c, du_check):
+    """New state word of a second-order cell from its old word and the velocity word ``v`` it
+    moves by (the new one for symplectic Euler, else the old), and its event count (u increment
+    fit, state fit): the second half of ``_cell``."""
+    rmode, omode, acc_omode = modes
+    sc_u, sc_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = c
+    e4 = EV_NONE
+    if du_check:
+        du, e4 = cast_any(v, dv, s_lo, s_hi, s_bits, rmode, omode)
+    else:
+        du = rescale_any(v, dv, rmode)
+    nx, e3 = fit_any(xo + du, s_lo, s_hi, s_bits, omode)
+    return nx, np.int64((e3 | e4) != EV_NONE)
+
+
+@njit(cache=True, inline="always")
 def _cell(b0, xo, wo, sc, kind, modes, c, checks):
     """New (x, w) words of one cell from its tap sum b0, old words and self coefficient; events.
 
     ``modes`` = (rounding, overflow, accumulator overflow) codes; ``c`` = the format constants of
     ``_kernel`` (power-of-two alignments, drop amounts, ranges); ``checks`` = (accumulator fit,
     fit of the w -> u rescale): each False when the caller proved it can never trigger (compiled
-    out).
+    out). A second-order cell is ``_cell_w`` then ``_cell_x``.
     """
     acc_check, du_check = checks
-    rmode, omode, acc_omode = modes
-    sc_u, sc_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = c
-    a = (b0 + sc * xo) * sc_u if kind >= 2 else b0 * sc_u + (sc * wo) * sc_w
-    e1 = EV_NONE
-    if acc_check:
-        a, e1 = fit_any(a, a_lo, a_hi, a_bits, acc_omode)
     if kind >= 2:
+        rmode, omode, acc_omode = modes
+        sc_u, sc_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = c
+        a = (b0 + sc * xo) * sc_u
+        e1 = EV_NONE
+        if acc_check:
+            a, e1 = fit_any(a, a_lo, a_hi, a_bits, acc_omode)
         nx, e2 = cast_any(a, d, s_lo, s_hi, s_bits, rmode, omode)
         if kind == KIND_FSR:
             nx = min(max(nx, -one), one)
         return nx, wo, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE)
-    nw, e2 = cast_any(a, d, v_lo, v_hi, v_bits, rmode, omode)
-    e4 = EV_NONE
-    if du_check:
-        du, e4 = cast_any(nw if kind == KIND_SYMPLECTIC else wo, dv, s_lo, s_hi, s_bits, rmode, omode)
-    else:
-        du = rescale_any(nw if kind == KIND_SYMPLECTIC else wo, dv, rmode)
-    nx, e3 = fit_any(xo + du, s_lo, s_hi, s_bits, omode)
-    return nx, nw, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE) + np.int64((e3 | e4) != EV_NONE)
+    nw, ew = _cell_w(b0, wo, sc, modes, c, acc_check)
+    nx, ex = _cell_x(xo, nw if kind == KIND_SYMPLECTIC else wo, modes, c, du_check)
+    return nx, nw, ew + ex
 
 
 @njit(cache=True, inline="always")
@@ -444,6 +469,36 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
                             e &= lm[t]
                             evb[t] += e
                             blk_ev += e
+                    elif kind < 2 and hot:
+                        # second order: the w words in one pass, then the x words from them, the
+                        # same arithmetic as ``_cell`` (two short dependency chains per cell keep
+                        # more cells in flight than one long one: the one-thread step runs 5 %
+                        # faster)
+                        for t in range(n):
+                            nw, e = _cell_w(ap[t], word(wp[t]), scp[t] if has_self_plane else self_const, modes, c,
+                                            acc_check)
+                            wnp[t] = nw
+                            e &= lm[t]
+                            evb[t] += e
+                            blk_ev += e
+                        for t in range(n):
+                            nx, e = _cell_x(word(xp[t]), wnp[t] if kind == KIND_SYMPLECTIC else word(wp[t]), modes,
+                                            c, du_check)
+                            xnp[t] = nx
+                            e &= lm[t]
+                            evb[t] += e
+                            blk_ev += e
+                    elif kind < 2:
+                        for t in range(n):
+                            nw, e = _cell_w(ap[t], word(wp[t]), scp[t] if has_self_plane else self_const, modes, c,
+                                            acc_check)
+                            wnp[t] = nw
+                            flagged += e
+                        for t in range(n):
+                            nx, e = _cell_x(word(xp[t]), wnp[t] if kind == KIND_SYMPLECTIC else word(wp[t]), modes,
+                                            c, du_check)
+                            xnp[t] = nx
+                            flagged += e
                     elif hot:
                         # the block had events last step (a net that saturates keeps doing so):
                         # book them per live cell as they come instead of counting them twice
@@ -451,8 +506,6 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
                             nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]),
                                               scp[t] if has_self_plane else self_const, kind, modes, c, checks)
                             xnp[t] = nx
-                            if kind < 2:
-                                wnp[t] = nw
                             e &= lm[t]
                             evb[t] += e
                             blk_ev += e
@@ -461,8 +514,6 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
                             nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]),
                                               scp[t] if has_self_plane else self_const, kind, modes, c, checks)
                             xnp[t] = nx
-                            if kind < 2:
-                                wnp[t] = nw
                             flagged += e
                     for f in range(still_start[b], still_start[b + 1]):
                         t = still_k[f] - k0
