@@ -23,7 +23,7 @@ from fixedpoint.modes import (
     SATURATE_SYM, TOWARD_ZERO, WRAP,
 )
 
-__all__ = ["cast_any", "cast_f64", "EXACT_F64", "fit_any", "fit_f64", "pow2", "rescale_any", "round_scaled"]
+__all__ = ["cast_any", "cast_f64", "cast_sum_any", "EXACT_F64", "fit_any", "fit_f64", "pow2", "rescale_any", "round_scaled"]
 
 #: magnitude below which every raw word and intermediate sum must stay for exact float64 words
 EXACT_F64 = float(2 ** 52)
@@ -112,6 +112,16 @@ def fit_any(v, lo, hi, wbits, omode):
     raise TypeError("fit_any is resolved by numba; call fit_word or fit_f64 from Python")
 
 
+def cast_sum_any(p, kp, q, kq, d, lo, hi, wbits, rmode, omode):
+    """``cast_any(p * kp + q * kq, d, ...)`` for powers of two ``kp``, ``kq`` (raw alignments of
+    two addends); for numba code only. On float64 words the alignments and the drop fold into two
+    constants, ``kp * 2**-d`` and ``kq * 2**-d``, so the sum comes out already scaled: one multiply
+    fewer on each cell's dependency chain, and the same words (each product is a power-of-two
+    scaling of an exact integer and their exact sum is representable, so it is what the fused
+    multiply-add returns)."""
+    raise TypeError("cast_sum_any is resolved by numba; call cast_word or cast_f64 from Python")
+
+
 def rescale_any(raw, d, rmode):
     """``cast_any`` without the fit: drop ``d`` fractional bits (any sign) with rounding, for a
     caller that proved the result fits its word; for numba code only."""
@@ -130,6 +140,18 @@ def _fit_any(v, lo, hi, wbits, omode):
     if isinstance(v, types.Float):
         return lambda v, lo, hi, wbits, omode: fit_f64(v, lo, hi, wbits, omode)
     return lambda v, lo, hi, wbits, omode: fit_word(v, lo, hi, wbits, omode)
+
+
+@overload(cast_sum_any, jit_options={"cache": True})
+def _cast_sum_any(p, kp, q, kq, d, lo, hi, wbits, rmode, omode):
+    if isinstance(p, types.Float):
+        def f64(p, kp, q, kq, d, lo, hi, wbits, rmode, omode):
+            s = pow2(-d)
+            t = p * (kp * s) + q * (kq * s)
+            return fit_f64(round_scaled(t, t < 0, rmode) if d > 0 else t, lo, hi, wbits, omode)
+        return f64
+    return lambda p, kp, q, kq, d, lo, hi, wbits, rmode, omode: cast_word(p * kp + q * kq, d, lo, hi, wbits, rmode,
+                                                                          omode)
 
 
 @overload(rescale_any, jit_options={"cache": True})

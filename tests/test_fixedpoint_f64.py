@@ -21,7 +21,7 @@ from hypothesis import given, settings, strategies as st
 from numba import njit
 
 from fixedpoint.kernels import cast_word, round_shift
-from fixedpoint.kernels_f64 import EXACT_F64, cast_f64, pow2, round_scaled
+from fixedpoint.kernels_f64 import EXACT_F64, cast_f64, cast_sum_any, pow2, round_scaled
 from fixedpoint.modes import OVERFLOW, ROUNDING
 
 LIM = 2 ** 52                       # every magnitude stays strictly below this
@@ -171,3 +171,58 @@ def cases(draw):
 def test_random_words_equal_int64_kernels(case, rmode, omode):
     raw, d, wbits, signed = case
     _check(rmode, omode, raw, d, wbits, signed)
+
+
+@cache
+def _sum_twins(rmode: int, omode: int):
+    """``cast_sum_any`` on float64 words and ``cast_word`` of the int64 sum, modes frozen in."""
+
+    @njit(cache=True)
+    def run(p, kp, q, kq, d, lo, hi, wbits):
+        n = p.size
+        out = np.empty((4, n), np.int64)
+        for k in range(n):
+            v, e = cast_word(p[k] * kp[k] + q[k] * kq[k], d[k], lo[k], hi[k], wbits[k], rmode, omode)
+            v2, e2 = cast_sum_any(np.float64(p[k]), np.float64(kp[k]), np.float64(q[k]), np.float64(kq[k]), d[k],
+                                  np.float64(lo[k]), np.float64(hi[k]), wbits[k], rmode, omode)
+            out[0, k], out[1, k], out[2, k], out[3, k] = v, e, np.int64(v2), e2
+            if v2 != np.float64(np.int64(v2)):
+                out[2, k] = -(2 ** 62)                  # not integral: never equal to an int64 word
+        return out
+
+    return run
+
+
+@pytest.mark.parametrize("rmode, omode", MODE_PAIRS, ids=[f"{ROUNDING[r]}-{OVERFLOW[o]}" for r, o in MODE_PAIRS])
+def test_cast_of_an_aligned_sum_equals_the_int64_cast(rmode, omode):
+    """The stencil step's folded cast of b0 * 2**sh_u + (sc * w) * 2**sh_w: alignments 2**0..2**20,
+    drops -4..40, destinations of 2..52 bits, addends log-uniform, exact ties and the destination's
+    edges, every sum and product below 2**52 (the claim's bound)."""
+    rng = np.random.default_rng(7 + 31 * rmode + omode)
+    n = 6000
+    a, b = rng.integers(0, 21, n), rng.integers(0, 21, n)
+    d = rng.integers(-4, 41, n)
+    wbits = rng.integers(2, 53, n)
+    signed = rng.random(n) < 0.8
+    top = (LIM >> 2) >> np.maximum(a, b)                 # each product and the sum below 2**52
+    top = np.maximum(top >> np.maximum(-d, 0), 1)        # and the left-shifted sum (d < 0)
+    mag = rng.random((2, n)) * np.log2(top)
+    p = np.where(rng.random(n) < 0.5, -1, 1) * np.floor(2.0 ** mag[0]).astype(np.int64)
+    q = np.where(rng.random(n) < 0.5, -1, 1) * np.floor(2.0 ** mag[1]).astype(np.int64)
+    # exact ties: q = 0 and p * 2**a an odd multiple of 2**(d-1)
+    tie = (rng.random(n) < 0.2) & (d >= 1) & (a < d)
+    p = np.where(tie, (2 * (p >> np.maximum(d, 1)) + 1) << np.maximum(d - 1 - a, 0), p)
+    q = np.where(tie, 0, q)
+    lo, hi = _bounds(wbits, signed)
+    kp, kq = np.int64(1) << a, np.int64(1) << b
+    s = p * kp + q * kq
+    keep = (np.abs(s) < LIM >> np.maximum(-d, 0)) & (np.abs(p * kp) < LIM) & (np.abs(q * kq) < LIM)
+    args = [np.ascontiguousarray(v[keep]).astype(np.int64) for v in (p, kp, q, kq, d, lo, hi, wbits)]
+    out = _sum_twins(rmode, omode)(*args)
+    bad = np.flatnonzero((out[0] != out[2]) | (out[1] != out[3]))
+    assert not bad.size, (f"{ROUNDING[rmode]}/{OVERFLOW[omode]}: {bad.size} of {out.shape[1]} differ, first "
+                          f"p={args[0][bad[0]]} kp={args[1][bad[0]]} q={args[2][bad[0]]} kq={args[3][bad[0]]} "
+                          f"d={args[4][bad[0]]} wbits={args[7][bad[0]]}: int64 {out[0, bad[0]]} ev {out[1, bad[0]]}, "
+                          f"float64 {out[2, bad[0]]} ev {out[3, bad[0]]}")
+    assert keep.sum() > 0.9 * n
+    assert (out[1] != 0).any() and (out[1] == 0).any()   # both fitted and overflowing words are reached

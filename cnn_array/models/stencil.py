@@ -30,7 +30,7 @@ from numba import njit, prange
 from cnn_array.halo import fill_halo
 from cnn_array.models.fixed import FixedModel, FixedState, gather_rows, load_arrays, si_rows, trace_buffers
 from fixedpoint.kernels import dither_offset, ef_remainder, quantize_scaled
-from fixedpoint.kernels_f64 import EXACT_F64, cast_any, fit_any, rescale_any
+from fixedpoint.kernels_f64 import EXACT_F64, cast_any, cast_sum_any, fit_any, rescale_any
 from fixedpoint.modes import EV_NONE
 from templates.datapath import KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, Boundary
 from templates.program import Program, grid_boundary, register_cell
@@ -140,12 +140,12 @@ def _cell_w(b0, wo, sc, modes, c, acc_check):
     coefficient, and its event count (accumulator fit, w cast): the first half of ``_cell``."""
     rmode, omode, acc_omode = modes
     sc_u, sc_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one = c
-    a = b0 * sc_u + (sc * wo) * sc_w
-    e1 = EV_NONE
     if acc_check:
-        a, e1 = fit_any(a, a_lo, a_hi, a_bits, acc_omode)
-    nw, e2 = cast_any(a, d, v_lo, v_hi, v_bits, rmode, omode)
-    return nw, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE)
+        a, e1 = fit_any(b0 * sc_u + (sc * wo) * sc_w, a_lo, a_hi, a_bits, acc_omode)
+        nw, e2 = cast_any(a, d, v_lo, v_hi, v_bits, rmode, omode)
+        return nw, np.int64(e1 != EV_NONE) + np.int64(e2 != EV_NONE)
+    nw, e2 = cast_sum_any(b0, sc_u, sc * wo, sc_w, d, v_lo, v_hi, v_bits, rmode, omode)
+    return nw, np.int64(e2 != EV_NONE)
 
 
 @njit(cache=True, inline="always")
