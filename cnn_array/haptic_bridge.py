@@ -133,8 +133,10 @@ class ChipDeformationModel:
             f = prog.formats
             self._lsb = (math.ldexp(prog.u_scale, -f.state.frac_bits),      # m per state word
                          math.ldexp(prog.u_scale, -f.vel.frac_bits))        # m per velocity word
+            self._narrow = max(prog.datapath.s_bits, prog.datapath.v_bits) <= 32   # words fit int32
         else:
             self._lsb = (1.0, 1.0)
+            self._narrow = False
         self._checks = Checks(growth_limit=growth_limit(self._problem))
         self.scene: Scene | None = None          # set by from_scene
         self.template: Template | None = None
@@ -199,8 +201,11 @@ class ChipDeformationModel:
         n = self.prog.n_cells
         if f.shape != (n, 3):
             raise ValueError(f"ChipDeformationModel.step: force must be ({n}, 3) N, got shape {f.shape}")
-        u = np.zeros((n, 3))
-        v = np.zeros((n, 3))
+        # every path below writes all of u and v for three layers (si_rows) or raises: no zeroing
+        # (two 3n-word memsets, or fresh pages, per tick); fewer layers leave columns at 0
+        alloc = np.empty if self.prog.n_layers == 3 else np.zeros
+        u = alloc((n, 3))
+        v = alloc((n, 3))
         nl = self._driver.advance_held(steps, f, u, v)       # one compiled call where the level has it
         if nl is None:
             nl = self._step_loads(steps, f, u, v)
@@ -223,7 +228,7 @@ class ChipDeformationModel:
             self._held_n = nl
         self._driver.advance(steps, self._held)
         st = self._driver.state
-        si_rows(st.x, st.w, self._lsb[0], self._lsb[1], self.h, u, v)
+        si_rows(st.x, st.w, self._lsb[0], self._lsb[1], self.h, u, v, self._narrow)
         return nl
 
     # -- the rest

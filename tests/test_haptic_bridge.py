@@ -18,7 +18,7 @@ from cnn_array.haptic_bridge import (ChipDeformationModel, EllipsoidFamily, chip
                                      largest_stable_coupling, model_timing, readback_words, scene_trajectory,
                                      vertex_normals)
 from cnn_array.microarch import active_taps, readback_cycles, step_cycles
-from cnn_array.models.fixed import FixedModel
+from cnn_array.models.fixed import FixedModel, gather_rows, si_rows
 from cnn_array.models.float_discrete import FloatModel
 from cnn_array.scene import load_scene
 from cnn_array.stability import omega_max, stable_step
@@ -451,3 +451,36 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys):
         assert main(["haptics", "--out", str(tmp_path), *argv]) == 2
         err = capsys.readouterr().err.strip()
         assert what in err and len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize("n", [1, 63, 64, 65, 200, 8100])
+def test_the_tick_gather_and_si_rows_equal_numpy(n):
+    """The tick's gather (rows counted 64 at a time) and SI conversion (an interleaved loop for
+    three layers, int32 conversions for narrow words) against numpy: the loaded rows, their
+    components and the first NaN row in row order; u = x cu and v = (w cw) / h bit for bit, narrow
+    and 64-bit words, three layers and two (the generic loop)."""
+    rng = np.random.default_rng(n)
+    for m in (3, 4):                                      # a fourth column is not a load (L = 3)
+        for _ in range(6):
+            f = np.zeros((n, m))
+            rows = rng.choice(n, size=min(n, int(rng.integers(0, 6))), replace=False)
+            f[rows, rng.integers(0, m, rows.size)] = rng.normal(size=rows.size)
+            if m == 4:
+                f[rng.integers(0, n), 3] = np.nan          # outside the first L columns: ignored
+            cells, vals = np.zeros(n, np.int64), np.zeros((n, 3))
+            got = gather_rows(f, 3, cells, vals)
+            want = np.flatnonzero((f[:, :3] != 0).any(axis=1))
+            assert got == want.size and np.array_equal(cells[:got], want) and np.array_equal(vals[:got], f[want, :3])
+        f[n // 2, 1] = np.nan
+        f[n - 1, 2] = np.nan
+        assert gather_rows(f, 3, cells, vals) == -1 - n // 2
+    cu, cw, h = 1.234567e-7, 3.3e-6, 1.0 / 17999
+    for layers, big in ((3, 2 ** 31 - 1), (3, 2 ** 50), (2, 2 ** 31 - 1)):
+        x = rng.integers(-big, big + 1, (layers, n))
+        w = rng.integers(-big, big + 1, (layers, n))
+        x[0, 0], w[-1, -1] = -big, big
+        u, v = np.full((n, 3), 7.0), np.full((n, 3), 7.0)
+        si_rows(x, w, cu, cw, h, u, v, big < 2 ** 31)
+        assert np.array_equal(u[:, :layers], x.T.astype(np.float64) * cu)
+        assert np.array_equal(v[:, :layers], (w.T.astype(np.float64) * cw) / h)
+        assert (u[:, layers:] == 7.0).all() and (v[:, layers:] == 7.0).all()

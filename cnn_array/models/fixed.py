@@ -196,29 +196,65 @@ def _kernel(modes: tuple[int, int, int, int], ef: bool = False, dither: bool = F
 
 @njit(cache=True)
 def gather_rows(force, L, cells, vals):
-    """Rows of ``force`` (n, >= L) with a non-zero entry in the first L columns (the loaded cells of
-    a haptic tick): their ids into ``cells``, their L components into ``vals`` (n, L); returns the
-    number of rows, or -1 - i when row i holds a NaN in those columns."""
+    """Rows of ``force`` (n, >= L, C order) with a non-zero entry in the first L columns (the
+    loaded cells of a haptic tick): their ids into ``cells``, their L components into ``vals``
+    (n, L); returns the number of rows, or -1 - i when row i holds a NaN in those columns.
+
+    A tick loads a few rows of thousands: the rows are counted 64 at a time in a branch-free loop
+    over the flat array (a NaN is != 0 too), and only a chunk with a non-zero word is looked at
+    row by row (8100 rows: 5 us instead of 32 us row by row)."""
+    n, m = force.shape
+    ff = force.reshape(n * m)
     nl = 0
-    for i in range(force.shape[0]):
-        nz = False
-        for p in range(L):
-            nz |= force[i, p] != 0.0          # a NaN is != 0 too: rows are tested branch-free
-        if nz:
-            for q in range(L):
-                if force[i, q] != force[i, q]:
-                    return -1 - i
-                vals[nl, q] = force[i, q]
-            cells[nl] = i
-            nl += 1
+    for i0 in range(0, n, 64):
+        i1 = min(i0 + 64, n)
+        hit = 0
+        for k in range(i0 * m, i1 * m):
+            hit += ff[k] != 0.0
+        if hit == 0:
+            continue
+        for i in range(i0, i1):
+            nz = False
+            for p in range(L):
+                nz |= ff[i * m + p] != 0.0
+            if nz:
+                for q in range(L):
+                    if ff[i * m + q] != ff[i * m + q]:
+                        return -1 - i
+                    vals[nl, q] = ff[i * m + q]
+                cells[nl] = i
+                nl += 1
     return nl
 
 
 @njit(cache=True)
-def si_rows(x, w, cu, cw, h, u, v):
+def si_rows(x, w, cu, cw, h, u, v, narrow):
     """u[i, p] = x[p, i] cu and v[i, p] = (w[p, i] cw) / h for the (L, n) state (x, w) into (n, >= L)
-    arrays (the same float64 operations as ``to_float(words) * u_scale`` and ``... / h``)."""
+    C-order arrays (the same float64 operations as ``to_float(words) * u_scale`` and ``... / h``).
+    ``narrow``: every word fits 32 bits (vector int32 -> float64 conversions; AVX2 has none for
+    int64). Three layers into (n, 3) arrays go as one interleaved loop (8100 cells: 26 us, the
+    generic loop 59 us)."""
     L, n = x.shape
+    if L == 3 and u.shape[1] == 3 and v.shape[1] == 3:
+        uf, vf = u.reshape(3 * n), v.reshape(3 * n)
+        x0, x1, x2, w0, w1, w2 = x[0], x[1], x[2], w[0], w[1], w[2]
+        if narrow:
+            for i in range(n):
+                uf[3 * i] = np.float64(np.int32(x0[i])) * cu
+                uf[3 * i + 1] = np.float64(np.int32(x1[i])) * cu
+                uf[3 * i + 2] = np.float64(np.int32(x2[i])) * cu
+                vf[3 * i] = (np.float64(np.int32(w0[i])) * cw) / h
+                vf[3 * i + 1] = (np.float64(np.int32(w1[i])) * cw) / h
+                vf[3 * i + 2] = (np.float64(np.int32(w2[i])) * cw) / h
+            return
+        for i in range(n):
+            uf[3 * i] = np.float64(x0[i]) * cu
+            uf[3 * i + 1] = np.float64(x1[i]) * cu
+            uf[3 * i + 2] = np.float64(x2[i]) * cu
+            vf[3 * i] = (np.float64(w0[i]) * cw) / h
+            vf[3 * i + 1] = (np.float64(w1[i]) * cw) / h
+            vf[3 * i + 2] = (np.float64(w2[i]) * cw) / h
+        return
     for i in range(n):
         for p in range(L):
             u[i, p] = x[p, i] * cu

@@ -98,10 +98,11 @@ def _pack(x, w, xs, ws, R, C, r0, r1, lo, hi, wlo, whi, narrow, load_words):
 
 
 @njit(cache=True)
-def _unpack(xs, ws, x, w, R, C, ev_flat, ev_cell, second_order, narrow):
+def _unpack(xs, ws, x, w, R, C, ev_flat, ev_cell, second_order, narrow, any_events):
     """Copy the interiors of the padded layers xs, ws back to x, w (L, R * C) (w for second-order
     cells only), add the per-cell events ev_flat (compute range of the flat layout) to ev_cell and
-    clear ev_flat for the next call. ``narrow`` as in ``_pack``."""
+    clear ev_flat for the next call. ``narrow`` as in ``_pack``; ``any_events``: the steps booked
+    some (else ev_flat is all 0 and is left alone)."""
     P = C + 2
     for p in range(x.shape[0]):
         xsp, wsp, xp, wp = xs[p], ws[p], x[p], w[p]      # 1-D views, as in _pack
@@ -113,6 +114,8 @@ def _unpack(xs, ws, x, w, R, C, ev_flat, ev_cell, second_order, narrow):
             if second_order:
                 for c in range(C):
                     wp[j + c] = np.int64(np.int32(wsp[i + c])) if narrow else np.int64(wsp[i + c])
+    if not any_events:
+        return
     for r in range(R):
         i = r * P
         j = r * C
@@ -547,7 +550,8 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
                             trace_u[row, p, t] = np.int64(xn[p, trace_k[t]])
                             trace_w[row, p, t] = np.int64(wt[p, trace_k[t]])
         # first-order cells have no w: kept as given
-        _unpack(xs[steps & 1], ws[steps & 1], state_x, state_w, R2 - 2, P - 2, ev_flat, ev_cell, kind < 2, narrow)
+        _unpack(xs[steps & 1], ws[steps & 1], state_x, state_w, R2 - 2, P - 2, ev_flat, ev_cell, kind < 2, narrow,
+                ev_total > 0)
         if shaped:
             _copy_remainders(state_e, es[steps & 1], R2 - 2, P - 2, False)
         clipped = 0
@@ -560,7 +564,7 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
                         ev_cell[hold_cells[t]] += steps
                         clipped += steps
             if si_u.shape[0] > 0:
-                si_rows(state_x, state_w, cu, cw, hh, si_u, si_v)
+                si_rows(state_x, state_w, cu, cw, hh, si_u, si_v, narrow)
         return bad_x, bad_w, bad_in, n_loads, clipped, ev_total
 
     return run
