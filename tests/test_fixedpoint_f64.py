@@ -173,24 +173,21 @@ def test_random_words_equal_int64_kernels(case, rmode, omode):
     _check(rmode, omode, raw, d, wbits, signed)
 
 
-@cache
-def _sum_twins(rmode: int, omode: int):
-    """``cast_sum_any`` on float64 words and ``cast_word`` of the int64 sum, modes frozen in."""
-
-    @njit(cache=True)
-    def run(p, kp, q, kq, d, lo, hi, wbits):
-        n = p.size
-        out = np.empty((4, n), np.int64)
-        for k in range(n):
-            v, e = cast_word(p[k] * kp[k] + q[k] * kq[k], d[k], lo[k], hi[k], wbits[k], rmode, omode)
-            v2, e2 = cast_sum_any(np.float64(p[k]), np.float64(kp[k]), np.float64(q[k]), np.float64(kq[k]), d[k],
-                                  np.float64(lo[k]), np.float64(hi[k]), wbits[k], rmode, omode)
-            out[0, k], out[1, k], out[2, k], out[3, k] = v, e, np.int64(v2), e2
-            if v2 != np.float64(np.int64(v2)):
-                out[2, k] = -(2 ** 62)                  # not integral: never equal to an int64 word
-        return out
-
-    return run
+@njit(cache=True)
+def _sum_twins(p, kp, q, kq, d, lo, hi, wbits, rmode, omode):
+    """``cast_sum_any`` on float64 words and ``cast_word`` of the int64 sum: (int64 word, event,
+    float64 word as int64, event) per case. The modes are run-time values here (one compile for
+    the 21 pairs; the same branches the models fold with constants)."""
+    n = p.size
+    out = np.empty((4, n), np.int64)
+    for k in range(n):
+        v, e = cast_word(p[k] * kp[k] + q[k] * kq[k], d[k], lo[k], hi[k], wbits[k], rmode, omode)
+        v2, e2 = cast_sum_any(np.float64(p[k]), np.float64(kp[k]), np.float64(q[k]), np.float64(kq[k]), d[k],
+                              np.float64(lo[k]), np.float64(hi[k]), wbits[k], rmode, omode)
+        out[0, k], out[1, k], out[2, k], out[3, k] = v, e, np.int64(v2), e2
+        if v2 != np.float64(np.int64(v2)):
+            out[2, k] = -(2 ** 62)                      # not integral: never equal to an int64 word
+    return out
 
 
 @pytest.mark.parametrize("rmode, omode", MODE_PAIRS, ids=[f"{ROUNDING[r]}-{OVERFLOW[o]}" for r, o in MODE_PAIRS])
@@ -218,7 +215,7 @@ def test_cast_of_an_aligned_sum_equals_the_int64_cast(rmode, omode):
     s = p * kp + q * kq
     keep = (np.abs(s) < LIM >> np.maximum(-d, 0)) & (np.abs(p * kp) < LIM) & (np.abs(q * kq) < LIM)
     args = [np.ascontiguousarray(v[keep]).astype(np.int64) for v in (p, kp, q, kq, d, lo, hi, wbits)]
-    out = _sum_twins(rmode, omode)(*args)
+    out = _sum_twins(*args, rmode, omode)
     bad = np.flatnonzero((out[0] != out[2]) | (out[1] != out[3]))
     assert not bad.size, (f"{ROUNDING[rmode]}/{OVERFLOW[omode]}: {bad.size} of {out.shape[1]} differ, first "
                           f"p={args[0][bad[0]]} kp={args[1][bad[0]]} q={args[2][bad[0]]} kq={args[3][bad[0]]} "
