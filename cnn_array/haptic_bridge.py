@@ -133,7 +133,7 @@ class ChipDeformationModel:
             f = prog.formats
             self._lsb = (math.ldexp(prog.u_scale, -f.state.frac_bits),      # m per state word
                          math.ldexp(prog.u_scale, -f.vel.frac_bits))        # m per velocity word
-            self._narrow = max(prog.datapath.s_bits, prog.datapath.v_bits) <= 32   # words fit int32
+            self._narrow = prog.datapath.narrow
         else:
             self._lsb = (1.0, 1.0)
             self._narrow = False

@@ -89,12 +89,18 @@ def fit_f64(v, lo, hi, wbits, omode):
     return c, EV_SATURATED if c != v else EV_NONE
 
 
+@njit(cache=True, inline="always")
+def _round_fit(t, neg, d, lo, hi, wbits, rmode, omode):
+    """Fit ``t`` = a raw word times 2**-d (exact), rounded first when bits were dropped (d > 0;
+    ``neg``: the word is negative). One fit on a select, not one per branch: with a run-time d
+    the caller's loop stays vectorisable."""
+    return fit_f64(round_scaled(t, neg, rmode) if d > 0 else t, lo, hi, wbits, omode)
+
+
 @njit(cache=True)
 def cast_f64(raw, d, lo, hi, wbits, rmode, omode):
     """Drop ``d`` fractional bits of float64 word ``raw`` (any sign of d) with rounding, then fit."""
-    t = raw * pow2(-d)
-    # one fit on a select, not one per branch: with a run-time d the loop stays vectorisable
-    return fit_f64(round_scaled(t, raw < 0, rmode) if d > 0 else t, lo, hi, wbits, omode)
+    return _round_fit(raw * pow2(-d), raw < 0, d, lo, hi, wbits, rmode, omode)
 
 
 
@@ -148,7 +154,7 @@ def _cast_sum_any(p, kp, q, kq, d, lo, hi, wbits, rmode, omode):
         def f64(p, kp, q, kq, d, lo, hi, wbits, rmode, omode):
             s = pow2(-d)
             t = p * (kp * s) + q * (kq * s)
-            return fit_f64(round_scaled(t, t < 0, rmode) if d > 0 else t, lo, hi, wbits, omode)
+            return _round_fit(t, t < 0, d, lo, hi, wbits, rmode, omode)
         return f64
     return lambda p, kp, q, kq, d, lo, hi, wbits, rmode, omode: cast_word(p * kp + q * kq, d, lo, hi, wbits, rmode,
                                                                           omode)

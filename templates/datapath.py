@@ -113,6 +113,12 @@ class Datapath:
         return self.kind in (KIND_SYMPLECTIC, KIND_FORWARD)
 
     @property
+    def narrow(self) -> bool:
+        """Whether every state and velocity word fits 32 bits (kernels then convert through int32:
+        AVX2 has vector int32 <-> float64 conversions but none for int64)."""
+        return max(self.s_bits, self.v_bits) <= 32
+
+    @property
     def modes(self) -> tuple[int, int, int, int]:
         """(kind, rounding, overflow, accumulator overflow) codes, the compile-time part."""
         return (self.kind, self.rounding, self.overflow, self.acc_overflow)

@@ -227,6 +227,12 @@ def gather_rows(force, L, cells, vals):
     return nl
 
 
+@njit(cache=True, inline="always")
+def _as_f64(v, narrow):
+    """A word as float64, through int32 when ``narrow`` (every word fits 32 bits)."""
+    return np.float64(np.int32(v)) if narrow else np.float64(v)
+
+
 @njit(cache=True)
 def si_rows(x, w, cu, cw, h, u, v, narrow):
     """u[i, p] = x[p, i] cu and v[i, p] = (w[p, i] cw) / h for the (L, n) state (x, w) into (n, >= L)
@@ -238,22 +244,13 @@ def si_rows(x, w, cu, cw, h, u, v, narrow):
     if L == 3 and u.shape[1] == 3 and v.shape[1] == 3:
         uf, vf = u.reshape(3 * n), v.reshape(3 * n)
         x0, x1, x2, w0, w1, w2 = x[0], x[1], x[2], w[0], w[1], w[2]
-        if narrow:
-            for i in range(n):
-                uf[3 * i] = np.float64(np.int32(x0[i])) * cu
-                uf[3 * i + 1] = np.float64(np.int32(x1[i])) * cu
-                uf[3 * i + 2] = np.float64(np.int32(x2[i])) * cu
-                vf[3 * i] = (np.float64(np.int32(w0[i])) * cw) / h
-                vf[3 * i + 1] = (np.float64(np.int32(w1[i])) * cw) / h
-                vf[3 * i + 2] = (np.float64(np.int32(w2[i])) * cw) / h
-            return
         for i in range(n):
-            uf[3 * i] = np.float64(x0[i]) * cu
-            uf[3 * i + 1] = np.float64(x1[i]) * cu
-            uf[3 * i + 2] = np.float64(x2[i]) * cu
-            vf[3 * i] = (np.float64(w0[i]) * cw) / h
-            vf[3 * i + 1] = (np.float64(w1[i]) * cw) / h
-            vf[3 * i + 2] = (np.float64(w2[i]) * cw) / h
+            uf[3 * i] = _as_f64(x0[i], narrow) * cu
+            uf[3 * i + 1] = _as_f64(x1[i], narrow) * cu
+            uf[3 * i + 2] = _as_f64(x2[i], narrow) * cu
+            vf[3 * i] = (_as_f64(w0[i], narrow) * cw) / h
+            vf[3 * i + 1] = (_as_f64(w1[i], narrow) * cw) / h
+            vf[3 * i + 2] = (_as_f64(w2[i], narrow) * cw) / h
         return
     for i in range(n):
         for p in range(L):

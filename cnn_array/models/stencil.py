@@ -694,7 +694,7 @@ class StencilModel:
         shaped = self.dp.shaped                              # both fits always checked (_cell_shaped)
         self.layout = (has_self_plane, has_bias, shaped or acc_max > self.dp.a_hi, shaped or self._du_may_overflow())
         self._run = _kernel(self.dp.modes, (self.dp.ef, self.dp.dither), self.f64, self.layout, self.parallel,
-                            max(self.dp.s_bits, self.dp.v_bits) <= 32)
+                            self.dp.narrow)
         # the kernel's argument groups that do not change between calls
         self._geom = (self.shape, self.block, self.span[0], self.span[1], self.rrule, self.crule, *self.rows_run)
         self._consts = self._pack_consts()
