@@ -272,6 +272,30 @@ def test_large_net_runs_the_parallel_kernel():
     assert not np.array_equal(a.x, x0)
 
 
+def _rows_apart(n: int, rows: int, itemsize: int) -> bool:
+    gaps = [(k * n * itemsize) % stencil.ALIAS_BYTES for k in range(1, rows)]
+    return all(stencil.ALIAS_MARGIN <= g <= stencil.ALIAS_BYTES - stencil.ALIAS_MARGIN for g in gaps)
+
+
+@pytest.mark.parametrize("rows", [1, 2, 3, 5])
+def test_block_length_keeps_the_accumulator_rows_apart_modulo_4k(rows):
+    # the block count is kept, the length only grows, and a length with its rows apart is found
+    # whenever one exists (brute force over every length that keeps the count)
+    rng = np.random.default_rng(rows)
+    for span, nb in [(16378, 4), (10098, 2), (4090, 1), (400, 1)] + [
+            (int(s), int(b)) for s, b in zip(rng.integers(50, 70000, 200), rng.integers(1, 9, 200))]:
+        base = -(-span // nb)
+        n = stencil.block_length(span, nb, rows)
+        assert n >= base and -(-span // n) == -(-span // base), (span, nb, n)
+        keeps = [m for m in range(base, base + 512) if -(-span // m) == -(-span // base)]
+        if any(_rows_apart(m, rows, 8) for m in keeps):
+            assert _rows_apart(n, rows, 8) and n == min(m for m in keeps if _rows_apart(m, rows, 8)), (span, nb, n)
+        else:
+            assert n == base
+    # 128 x 128 x 3 on two threads: ceil(16378 / 4) = 4095 words puts the rows 8 bytes apart
+    assert not _rows_apart(4095, 3, 8) and stencil.block_length(16378, 4, 3) == 4128
+
+
 def test_one_thread_on_a_large_net_gives_the_pool_s_words():
     # the caller may keep a large net on its own thread (a real-time loop's tail): the serial
     # kernel, the same words and events as the split one, and the fixed level's threads option

@@ -35,7 +35,7 @@ from fixedpoint.modes import EV_NONE
 from templates.datapath import KIND_CHUA_YANG, KIND_FSR, KIND_SYMPLECTIC, Boundary
 from templates.program import Program, grid_boundary, register_cell
 
-__all__ = ["BLOCK", "PARALLEL_CELLS", "StencilModel"]
+__all__ = ["BLOCK", "PARALLEL_CELLS", "StencilModel", "block_length"]
 
 _F64 = np.dtype(np.float64)
 _N_PARTS = 14                       # int64 arrays packed into the kernel's first constant argument
@@ -46,6 +46,29 @@ PARALLEL_CELLS = 4096               # nets at least this large split blocks over
 # 7-10 % faster on one thread at 2500-10000 cells, 7 % on the 512 x 512 EDGE card, the same at
 # 128 x 128 x 3 on two threads (docs/performance.md)
 BLOCK = 4096
+# the accumulator rows of a block (one per layer, n words each) must not start just below one
+# another modulo 4 KiB: a load whose address matches an earlier store's in its low 12 bits is held
+# back as if it overlapped it (4K aliasing), and in the bundle loop every accumulator load follows
+# the store to the row before. Blocks of 4095 words (128 x 128 x 3 on two threads: rows 8 bytes
+# apart modulo 4096) ran 1.25x (two threads) to 1.45x (one) slower than blocks of 4128
+# (docs/performance.md)
+ALIAS_BYTES = 4096
+ALIAS_MARGIN = 256
+
+
+def block_length(span: int, nb: int, rows: int, itemsize: int = 8) -> int:
+    """Words per block when ``span`` words are cut into ``nb`` blocks and each block holds
+    ``rows`` accumulator rows of ``itemsize``-byte words: the smallest length from ceil(span / nb)
+    up that keeps every pair of rows at least ``ALIAS_MARGIN`` bytes from the same address modulo
+    ``ALIAS_BYTES`` and still cuts the span into ``nb`` blocks (else ceil(span / nb) itself)."""
+    base = max(1, -(-span // nb))
+    for n in range(base, base + ALIAS_BYTES // itemsize):
+        if -(-span // n) != -(-span // base):
+            break
+        gaps = [(k * n * itemsize) % ALIAS_BYTES for k in range(1, rows)]
+        if all(ALIAS_MARGIN <= g <= ALIAS_BYTES - ALIAS_MARGIN for g in gaps):
+            return n
+    return base
 
 
 @njit(cache=True)
@@ -676,7 +699,7 @@ class StencilModel:
         # blocks of about BLOCK words, as many per thread (the rows are split statically)
         threads = numba.get_num_threads() if self.parallel else 1
         nb = threads * max(1, round(span / BLOCK / threads))
-        self.block = max(1, -(-span // nb))
+        self.block = block_length(span, nb, L, np.dtype(word).itemsize)
         live = self._flat((~prog.fixed).reshape(R, C))
         self.live_mask = np.where(live, -1, 0).astype(np.int64)    # all ones for a live cell, 0 fixed or halo
         # cells whose words a step leaves alone (fixed cells, halo columns), by block
