@@ -21,7 +21,7 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit, prange
 
-from .common import Results, cpu_hog, median_time
+from .common import Results, best_time, cpu_hog, median_time
 
 NAME = "array"
 
@@ -33,14 +33,15 @@ def _copy(a, b):
 
 
 def bandwidth(nbytes: int, threads: int) -> float:
-    """Streaming copy rate (bytes read + written per s) over a working set of ``nbytes``."""
+    """Streaming copy rate (bytes read + written per s) over a working set of ``nbytes``: the
+    best of 15 samples (``best_time``)."""
     n = max(nbytes // 16, 1024)                   # two float64 buffers of n words
     a = np.ones(n)
     b = np.empty_like(a)
     old = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:
-        t = median_time(lambda: _copy(a, b), repeat=7, min_time=0.01)
+        t = best_time(lambda: _copy(a, b), repeat=15, min_time=0.01)
     finally:
         numba.set_num_threads(old)
     return 2 * a.nbytes / t
@@ -86,12 +87,13 @@ def thread_scaling(threads: int, quick: bool) -> tuple[float, float]:
 
 
 def mac_peak(quick: bool) -> float:
-    """Float64 multiply-accumulates per second of a 512 x 512 DGEMM (numpy's BLAS, all cores)."""
+    """Float64 multiply-accumulates per second of a 512 x 512 DGEMM (numpy's BLAS, all cores): the
+    best of 15 samples (``best_time``)."""
     n = 256 if quick else 512
     a = np.random.default_rng(0).standard_normal((n, n))
     b = a.T.copy()
     c = np.empty_like(a)
-    t = median_time(lambda: np.matmul(a, b, out=c), repeat=7, min_time=0.02)
+    t = best_time(lambda: np.matmul(a, b, out=c), repeat=15, min_time=0.02)
     return n ** 3 / t
 
 

@@ -1,4 +1,5 @@
-"""Shared timing helpers for the benchmarks: medians over repeats, flat dotted result keys."""
+"""Shared timing helpers for the benchmarks: medians (and best times, for machine limits) over
+repeats, flat dotted result keys."""
 from __future__ import annotations
 
 import statistics
@@ -10,12 +11,10 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 
-def median_time(fn: Callable[[], object], repeat: int = 7, warmup: int = 1, min_time: float = 0.0) -> float:
-    """Median wall time of ``fn()`` in seconds over ``repeat`` runs, after ``warmup`` untimed runs.
-
-    With ``min_time`` > 0 each sample loops ``fn`` until at least that many seconds passed and
-    reports the per-call time, so very short calls are not dominated by timer resolution.
-    """
+def _samples(fn: Callable[[], object], repeat: int, warmup: int, min_time: float) -> list[float]:
+    """Wall times of ``fn()`` in seconds, ``repeat`` samples after ``warmup`` untimed runs; with
+    ``min_time`` > 0 each sample loops ``fn`` until at least that many seconds passed and reports
+    the per-call time, so very short calls are not dominated by timer resolution."""
     for _ in range(warmup):
         fn()
     samples = []
@@ -29,7 +28,21 @@ def median_time(fn: Callable[[], object], repeat: int = 7, warmup: int = 1, min_
             if dt >= min_time:
                 break
         samples.append(dt / n)
-    return statistics.median(samples)
+    return samples
+
+
+def median_time(fn: Callable[[], object], repeat: int = 7, warmup: int = 1, min_time: float = 0.0) -> float:
+    """Median wall time of ``fn()`` in seconds over ``repeat`` runs (``_samples``): what a timed
+    workload takes."""
+    return statistics.median(_samples(fn, repeat, warmup, min_time))
+
+
+def best_time(fn: Callable[[], object], repeat: int = 15, warmup: int = 1, min_time: float = 0.0) -> float:
+    """Shortest wall time of ``fn()`` in seconds over ``repeat`` runs (``_samples``): what a
+    machine limit (a peak rate, a bandwidth) is measured with. On a shared host a median can land
+    in a phase where a neighbour holds the cache or the core, and a ceiling measured there is too
+    low, which would flatter every fraction of it."""
+    return min(_samples(fn, repeat, warmup, min_time))
 
 
 @contextmanager
