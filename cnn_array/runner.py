@@ -21,7 +21,7 @@ from cnn_array.levels import NOTHING, Record
 from cnn_array.models.exact import Statics
 from cnn_array.precision import DEFAULT_TOL, predict
 from cnn_array.problem import Problem, run_steps, scene_problem
-from cnn_array.provenance import versions
+from cnn_array.provenance import host, versions
 from cnn_array.scene import Scene, named, scene_summary
 from cnn_array.stability import check_stability
 from cnn_array.studies.sweep import clean_json
@@ -182,7 +182,7 @@ def write_results(res: RunResult, out: Path, compare: dict | None = None) -> lis
                "scene": scene_summary(sc), "model": res.model, "steps": res.steps,
                "wall_time_s": res.wall_s, "saturation_events": res.saturation_events,
                "warnings": list(res.report.get("warnings", [])), "versions": versions(),
-               "report": report}
+               "host": host(), "report": report}
     if tiling is not None:                   # a run that did not need tiling has no such key
         summary["tiling"] = tiling
     if res.steady is not None:

@@ -2,6 +2,9 @@
 from __future__ import annotations
 
 import json
+import os
+import platform
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -84,6 +87,11 @@ def test_bench_quick_json(tmp_path):
     assert main(["bench", "fixedpoint", "--quick", "--json", str(out)]) == 0
     d = json.loads(out.read_text())
     assert d["fixedpoint.speedup_vs_numpy"] > 0 and "versions" in d
+    # the host the figures were measured on, as the OS reports it
+    assert d["host"]["cpus"] == os.cpu_count() and d["host"]["machine"] == platform.machine()
+    if Path("/proc/cpuinfo").is_file():
+        first = Path("/proc/cpuinfo").read_text().split("\n\n")[0]
+        assert f"cpu family\t: {d['host']['cpu_family']}" in first and d["host"]["model_name"] in first
 
 
 def test_bench_array_quick_reports_its_keys(tmp_path):

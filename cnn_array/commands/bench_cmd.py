@@ -9,7 +9,7 @@ import platform
 import sys
 from pathlib import Path
 
-from cnn_array.provenance import versions
+from cnn_array.provenance import host, host_line, versions
 from templates.atomic import write_text_atomic
 
 __all__ = ["add_parser", "available", "BENCH_DIR", "PACKAGE", "run"]
@@ -54,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"unknown benchmark {unknown[0]!r}; choose from: {', '.join(table)}")
     figures: dict[str, object] = {}
     _package()
+    machine = host()
+    print(f"host: {host_line(machine)}", flush=True)
     for name in names:
         mod = importlib.import_module(table[name])
         print(f"[{name}]", flush=True)
@@ -62,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
             print(line, flush=True)
         figures.update(res.figures)
     if args.json:
-        doc = {"versions": versions(), "machine": platform.processor() or platform.machine(), **figures}
+        doc = {"versions": versions(), "machine": platform.processor() or platform.machine(), "host": machine,
+               **figures}
         write_text_atomic(args.json, json.dumps(doc, indent=2, sort_keys=True) + "\n")
         print(f"wrote {args.json}", file=sys.stderr)
     return 0
