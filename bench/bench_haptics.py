@@ -69,10 +69,16 @@ def run(quick: bool = False) -> Results:
         res.add(f"{tag}p999_tick_s.{n}", s["p999_s"], "s", note)
         res.add(f"{tag}max_tick_s.{n}", s["max_s"], "s", note)
         res.add(f"{tag}deadline_misses", s["deadline_misses"], "", f"of {ticks} ticks, {note}")
+        res.add(f"{tag}deadline_misses.late_wakeup", s["late_wakeup_misses"], "",
+                "of those, ticks whose compute fitted the budget but started late (woken late or descheduled)")
+        res.add(f"{tag}max_lateness_s.{n}", s["max_lateness_s"], "s", f"largest wake-up lateness, {note}")
         res.add(f"{tag}saturation_events", s["saturation_events"], "", f"{note} (0: no word saturated)")
     res.add(f"p99_tick_s.{n}.contended", busy["p99_s"], "s", "fixed point, CPU-bound neighbour (target <= 5e-4)")
     res.add(f"max_tick_s.{n}.contended", busy["max_s"], "s", "fixed point, CPU-bound neighbour")
     res.add("deadline_misses.contended", busy["deadline_misses"], "", f"of {ticks} ticks, CPU-bound neighbour")
+    res.add("deadline_misses.contended.late_wakeup", busy["late_wakeup_misses"], "",
+            "of those, ticks whose compute fitted the budget but started late")
+    res.add(f"max_lateness_s.{n}.contended", busy["max_lateness_s"], "s", "largest wake-up lateness, CPU-bound neighbour")
     res.add(f"fixed_vs_float_p50_ratio.{n}", summaries["fixed"]["p50_s"] / summaries["float"]["p50_s"], "x")
     res.add(f"fixed_vs_float_p99_ratio.{n}", summaries["fixed"]["p99_s"] / summaries["float"]["p99_s"], "x")
 

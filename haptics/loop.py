@@ -87,13 +87,21 @@ class LoopResult:
         """True if the energy injected by the coupling keeps growing (see ``passivity.energy_growing``)."""
         return energy_growing(self.energy, 1.0 / self.rate_hz)
 
+    @property
+    def late_wakeup_misses(self) -> int:
+        """Deadline misses whose compute fitted the budget: the tick started late (the thread woke
+        late or was descheduled), which no saving in the tick's work prevents."""
+        return int(np.count_nonzero(self.missed & (self.compute_s <= self.budget_s)))
+
     def summary(self) -> dict[str, float | int | bool | str]:
-        """p50 / p99 / p99.9 / max compute time (s), deadline misses, ticks, energy flag."""
+        """p50 / p99 / p99.9 / max compute time (s), deadline misses (and how many of them were
+        late wake-ups), the largest wake-up lateness (s), ticks, energy flag."""
         return {"mode": self.mode, "ticks": self.ticks, "budget_s": self.budget_s,
                 "p50_s": self.percentile_s(50), "p99_s": self.percentile_s(99),
                 "p999_s": self.percentile_s(99.9), "max_s": float(self.compute_s.max()),
-                "deadline_misses": self.deadline_misses, "clamped_ticks": int(np.count_nonzero(self.clamped)),
-                "energy_growing": self.energy_growing}
+                "deadline_misses": self.deadline_misses, "late_wakeup_misses": self.late_wakeup_misses,
+                "max_lateness_s": float(self.lateness_s.max()) if self.ticks else 0.0,
+                "clamped_ticks": int(np.count_nonzero(self.clamped)), "energy_growing": self.energy_growing}
 
     def host_times(self) -> dict[str, float]:
         """Median measured host stages for ``LatencyModel``: contact detection and force computation, s."""

@@ -117,6 +117,19 @@ def test_late_ticks_hold_the_last_force_and_are_counted():
     # simulated time did not jump: still 1 ms per tick, the model advanced exactly once per tick
     assert np.array_equal(r.t, np.arange(350) * T) and model.dts == [T] * 350
     assert r.summary()["deadline_misses"] == r.deadline_misses
+    # simulated: no wake-ups, so every miss is the compute's (each planted tick took 3 ms)
+    assert r.summary()["late_wakeup_misses"] == 0 and r.summary()["max_lateness_s"] == 0.0
+
+
+def test_a_miss_whose_compute_fitted_is_counted_as_a_late_wakeup():
+    # the tick's compute fitted the 1 ms budget, but it started 0.95 ms late: a miss the tick's
+    # work could not have prevented, told apart from one whose compute overran
+    r = ServoLoop(Recorder(_net()), OMNI, _push(), VirtualCoupling(300.0), normals=UP).run_simulated(4)
+    r.compute_s[:] = (2e-3, 1e-4, 1e-4, 1e-4)
+    r.lateness_s[:] = (0.0, 9.5e-4, 0.0, 0.0)
+    r.missed[:] = (True, True, False, False)
+    s = r.summary()
+    assert s["deadline_misses"] == 2 and s["late_wakeup_misses"] == 1 and s["max_lateness_s"] == 9.5e-4
 
 
 class Wild:
