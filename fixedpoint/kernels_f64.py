@@ -10,6 +10,11 @@ loops over float64 words vectorise where the int64 ones do not.
 Conventions as in ``fixedpoint.kernels``: modes are integer codes frozen in by the caller, ``lo``
 and ``hi`` are the raw range of the destination word (as floats), events are 0 none, 1 saturated,
 2 wrapped.
+
+The casts carry ``forceinline=True`` (LLVM's alwaysinline): in the large one-thread stencil kernel
+LLVM otherwise declined to inline them, and a call per cell kept the update loop scalar (8-12x
+slower than inlined; docs/performance.md). numba's own ``inline="always"`` on the overloads did
+the same but cost 4-8x the compile time and printed numba IR warnings.
 """
 from __future__ import annotations
 
@@ -52,7 +57,7 @@ def pow2(k):
     return _pow2_half(h) * _pow2_half(k - h)
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)
 def round_scaled(t, neg, rmode):
     """Round ``t = raw / 2**d`` (exact; raw < 2**52) to an integer by mode; ``neg``: raw < 0."""
     if rmode == FLOOR:
@@ -72,7 +77,7 @@ def round_scaled(t, neg, rmode):
     return np.rint(t)                    # HALF_EVEN: IEEE round-to-nearest-even
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)
 def fit_f64(v, lo, hi, wbits, omode):
     """Fit float64 word ``v`` into [lo, hi] (``wbits``-bit word); returns (word, event)."""
     if omode == SATURATE_SYM and lo < 0:
@@ -97,7 +102,7 @@ def _round_fit(t, neg, d, lo, hi, wbits, rmode, omode):
     return fit_f64(round_scaled(t, neg, rmode) if d > 0 else t, lo, hi, wbits, omode)
 
 
-@njit(cache=True)
+@njit(cache=True, forceinline=True)
 def cast_f64(raw, d, lo, hi, wbits, rmode, omode):
     """Drop ``d`` fractional bits of float64 word ``raw`` (any sign of d) with rounding, then fit."""
     return _round_fit(raw * pow2(-d), raw < 0, d, lo, hi, wbits, rmode, omode)
@@ -134,21 +139,21 @@ def rescale_any(raw, d, rmode):
     raise TypeError("rescale_any is resolved by numba")
 
 
-@overload(cast_any, jit_options={"cache": True})
+@overload(cast_any, jit_options={"cache": True, "forceinline": True})
 def _cast_any(raw, d, lo, hi, wbits, rmode, omode):
     if isinstance(raw, types.Float):
         return lambda raw, d, lo, hi, wbits, rmode, omode: cast_f64(raw, d, lo, hi, wbits, rmode, omode)
     return lambda raw, d, lo, hi, wbits, rmode, omode: cast_word(raw, d, lo, hi, wbits, rmode, omode)
 
 
-@overload(fit_any, jit_options={"cache": True})
+@overload(fit_any, jit_options={"cache": True, "forceinline": True})
 def _fit_any(v, lo, hi, wbits, omode):
     if isinstance(v, types.Float):
         return lambda v, lo, hi, wbits, omode: fit_f64(v, lo, hi, wbits, omode)
     return lambda v, lo, hi, wbits, omode: fit_word(v, lo, hi, wbits, omode)
 
 
-@overload(cast_sum_any, jit_options={"cache": True})
+@overload(cast_sum_any, jit_options={"cache": True, "forceinline": True})
 def _cast_sum_any(p, kp, q, kq, d, lo, hi, wbits, rmode, omode):
     if isinstance(p, types.Float):
         def f64(p, kp, q, kq, d, lo, hi, wbits, rmode, omode):
@@ -160,7 +165,7 @@ def _cast_sum_any(p, kp, q, kq, d, lo, hi, wbits, rmode, omode):
                                                                           omode)
 
 
-@overload(rescale_any, jit_options={"cache": True})
+@overload(rescale_any, jit_options={"cache": True, "forceinline": True})
 def _rescale_any(raw, d, rmode):
     if isinstance(raw, types.Float):
         def f64(raw, d, rmode):

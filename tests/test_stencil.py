@@ -17,6 +17,7 @@ layout flags compiles its own, about 12 s cold).
 from __future__ import annotations
 
 import dataclasses
+import os
 import subprocess
 import sys
 from functools import cache
@@ -404,6 +405,35 @@ def test_kernel_cache_key_is_the_same_in_a_fresh_process():
                          timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == str(ns["key"])
+
+
+_INLINED = """
+import re
+from cnn_array import library
+from cnn_array.chips import load_chip
+from cnn_array.models.stencil import StencilModel
+from cnn_array.patterns import make
+from fixedpoint import quantize
+from templates.program import program_card
+img = make("random", 8, 8, 0)
+prog = program_card(library.load("EDGE"), img, load_chip("falcon-fpga").formats)
+m = StencilModel(prog, parallel=False)
+m.advance(m.initial(quantize(img.ravel(), prog.formats.state)), 1)
+ir = "\\n".join(m._run.inspect_llvm().values())
+print(len(re.findall(r"call [^@]*@[^ (]*fixedpoint11kernels_f64", ir)), ir.count("@llvm.rint.v4f64("))
+"""
+
+
+def test_the_one_thread_kernel_inlines_the_float_casts(tmp_path):
+    """The first-order update of the one-thread kernel calls no float64 cast (forceinline on the
+    casts): LLVM had declined to inline them there, which left the loop scalar, 8-12x slower than
+    the split kernel's (docs/performance.md). A fresh cache: inspecting needs a compile."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", _INLINED], cwd=ROOT, capture_output=True, text=True, timeout=600,
+                         env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
+    calls, vector_roundings = map(int, out.stdout.split())
+    assert calls == 0 and vector_roundings > 0, out.stdout
 
 
 # ---------------------------------------------------------------------------------------------
