@@ -175,8 +175,9 @@ def run(quick: bool = False) -> Results:
         traffic = m.bytes_per_step()
         bw = bandwidth(traffic, threads)
         roof = max(traffic / bw, m.macs_per_step() / (peak * threads / cores))
+        ran = f", threads auto: ran {m.choice.summary()['kernel']}" if m.choice else ""
         res.add(f"step_s.{key}", t_ours, "s", f"fixed point, {prog.n_cells} cells x {prog.n_layers} layers, "
-                f"{threads} thread(s)")
+                f"{threads} thread(s){ran}")
         res.add(f"call_overhead_s.{key}", t_call, "s", "advance() set-up and tear-down, not in step_s")
         res.add(f"scipy_sparse_step_s.{key}", t_sp, "s", f"float64 CSR, {nnz} nnz")
         res.add(f"speedup_vs_scipy_sparse.{key}", t_sp / t_ours, "x", "target >= 10 at 128x128x3")
@@ -186,7 +187,8 @@ def run(quick: bool = False) -> Results:
         res.add(f"cell_updates_per_s.{key}", prog.n_cells * prog.n_layers / t_ours, "1/s")
         if key == "128x128x3":
             t_busy = _contended(lambda: m.advance(st, steps), steps)  # noqa: B023
-            res.add(f"contended_step_s.{key}", t_busy, "s", "with a CPU-bound process started by the bench")
+            ran = f" (threads auto: ran {m.choice.summary()['kernel']})" if m.choice else ""
+            res.add(f"contended_step_s.{key}", t_busy, "s", f"with a CPU-bound process started by the bench{ran}")
             res.add(f"contended_slowdown.{key}", t_busy / t_ours, "x", "contended / quiet step (target <= 2.5)")
             _noise_shaping(res, prog, t_ours)
     return res

@@ -127,8 +127,9 @@ def _largest_host_net(res: Results, quick: bool) -> None:
     """The largest side x side ellipsoid net (the scene's object refined: ``EllipsoidFamily``, its
     pole holes and fixed cap kept, h stable, so the steps per tick grow with the side) whose
     fixed-point tick (``model.step`` over 1 ms simulated, 5 mN held on one cell of the free rim)
-    has its p99 under 1 ms on this host, on one thread or (nets of 4096 cells or more) split over
-    the cores, whichever is faster: sides in steps of 10, then bisected to one side."""
+    has its p99 under 1 ms on this host, on one thread or (nets of 4096 cells or more) with threads
+    auto (the model times its one-thread and split kernels and runs the faster), whichever has the
+    lower p99: sides in steps of 10, then bisected to one side."""
     from cnn_array.models.stencil import PARALLEL_CELLS
     fam = EllipsoidFamily()
     ticks = 50 if quick else 200
@@ -154,9 +155,10 @@ def _largest_host_net(res: Results, quick: bool) -> None:
             p99[th] = p99_of(m, side)
             tag = "" if th == "one" else ".pool"
             res.add(f"host_tick_p99_s.{side}x{side}{tag}", p99[th], "s", f"{m.steps_for(T)} chip steps per tick, "
-                    f"{'one thread' if th == 'one' else 'split over the cores'}, {m.saturation_events} saturation events")
+                    f"{'one thread' if th == 'one' else 'threads auto (the faster of one thread and split, timed)'}, "
+                    f"{m.saturation_events} saturation events")
         best = min(p99, key=p99.get)
-        how[side] = "one thread" if best == "one" else "split over the cores"
+        how[side] = "one thread" if best == "one" else "threads auto"
         return p99[best] < T
 
     best, over = 0, None

@@ -90,9 +90,9 @@ class ChipDeformationModel:
         faces: optional (m, 3) triangles (CCW from outside) for the loop's contact query.
         backend: the fixed level's back end (``cnn_array.levels.fixed``: auto, csr, stencil); the
             results are the same words, csr compiles once for every word length.
-        threads: the fixed level's ``threads``: ``"auto"`` splits nets of 4096 cells or more over
-            the cores, ``"one"`` runs every tick on the calling thread (same words; a tighter tail
-            on a shared host, a slower median: docs/haptics.md).
+        threads: the fixed level's ``threads``: ``"auto"`` times the one-thread and the split
+            kernel on nets of 4096 cells or more and runs the faster, ``"one"`` runs every tick on
+            the calling thread (same words; a tighter tail on a shared host: docs/haptics.md).
 
     ``step(force, dt)`` advances exactly ``dt / h`` chip steps (dt must be a whole multiple of the
     program's h) with ``force`` ((n, 3) N) held on its non-zero rows, through the run driver (one

@@ -264,7 +264,8 @@ def test_large_net_runs_the_parallel_kernel():
     prog = _large()
     assert prog.n_cells >= stencil.PARALLEL_CELLS
     m = StencilModel(prog)
-    assert m._run.targetoptions["parallel"] is True and m.f64 and m.layout[0] and not m.layout[2]
+    assert m.parallel and m.choice is not None and m.f64 and m.layout[0] and not m.layout[2]
+    assert [k.targetoptions["parallel"] for k in m._runs] == [False, True]
     rng = np.random.default_rng(3)
     x0, w0 = random_state(rng, prog)
     steps = 4
@@ -303,9 +304,8 @@ def test_one_thread_on_a_large_net_gives_the_pool_s_words():
     from cnn_array import levels
     from cnn_array.problem import program_problem
     prog = _large()
-    one, pool = StencilModel(prog, parallel=False), StencilModel(prog)
-    assert one._run.targetoptions["parallel"] is False and pool._run.targetoptions["parallel"] is True
-    assert StencilModel(_wide(), parallel=True)._run.targetoptions["parallel"] is True
+    one, pool = StencilModel(prog, parallel=False), StencilModel(prog, parallel=True)
+    assert not one.parallel and one.choice is None and pool.parallel and pool.choice is None
     rng = np.random.default_rng(11)
     x0, w0 = random_state(rng, prog)
     words = rng.integers(-4000, 4000, (6, 3, 3))
@@ -319,6 +319,27 @@ def test_one_thread_on_a_large_net_gives_the_pool_s_words():
     assert lev.initial(program_problem(prog)).engine.parallel is False
     with pytest.raises(ValueError, match="threads must be one of auto, one"):
         levels.get("fixed", threads="two")
+
+
+def test_threads_auto_switching_kernels_call_by_call_keeps_the_words():
+    # a large net with threads auto runs whichever kernel its KernelChoice picks; forced to probe
+    # on every other call, both kernels run in one state's history and the words, events and
+    # held-force outputs stay those of the one-thread kernel alone
+    from cnn_array.models.kernel_choice import KernelChoice
+    prog = _large()
+    auto, one = StencilModel(prog), StencilModel(prog, parallel=False)
+    auto.choice = KernelChoice(every=1, explore=1, margin=1.0)
+    rng = np.random.default_rng(19)
+    x0, w0 = random_state(rng, prog)
+    a, b = auto.initial(x0, w0), one.initial(x0, w0)
+    cells = np.array([5, 2222, 4011])
+    for _ in range(10):
+        words = rng.integers(-4000, 4000, (3, 3, 3))
+        auto.advance(a, 3, cells, words)
+        one.advance(b, 3, cells, words)
+    assert auto.choice._seen[0] >= 3 and auto.choice._seen[1] >= 3 and auto.choice.probes >= 2
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.w, b.w) and not np.array_equal(a.x, x0)
+    assert np.array_equal(a.events_per_cell, b.events_per_cell) and a.events_per_step == b.events_per_step
 
 
 @pytest.mark.parametrize("plant", [
@@ -348,18 +369,16 @@ def test_the_split_kernel_refuses_the_same_first_word_as_one_thread(plant):
     assert msgs[0] == msgs[1] and f"{name} word" in msgs[0] and f"layer {layer}, cell {cell} " in msgs[0]
 
 
-def test_kernel_variants_differ_in_numbas_cache_key(monkeypatch):
+def test_kernel_variants_differ_in_numbas_cache_key():
     """numba keys a cached closure on its cell values, not on ``parallel=``: the flag must be a cell."""
     prog = _wide()
-    serial = StencilModel(prog)
-    monkeypatch.setattr(stencil, "PARALLEL_CELLS", 1)
-    par = StencilModel(prog)
-    for m, flag in ((serial, False), (par, True)):
-        code = m._run.py_func.__code__
+    runs = StencilModel(prog)._runs
+    for run, flag in zip(runs, (False, True)):
+        code = run.py_func.__code__
         assert "parallel" in code.co_freevars
-        assert m._run.py_func.__closure__[code.co_freevars.index("parallel")].cell_contents is flag
-        assert m._run.targetoptions["parallel"] is flag
-    keys = [m._run._cache._index_key((), m._run.targetctx.codegen()) for m in (serial, par)]
+        assert run.py_func.__closure__[code.co_freevars.index("parallel")].cell_contents is flag
+        assert run.targetoptions["parallel"] is flag
+    keys = [run._cache._index_key((), run.targetctx.codegen()) for run in runs]
     assert keys[0] != keys[1]
 
 
@@ -383,7 +402,7 @@ def test_word_lengths_share_one_compiled_kernel_and_each_gives_the_csr_words():
         runs.append((prog.datapath.consts, sm))
     assert len({c for c, _ in runs}) == 3                   # three different formats ...
     assert len({sm.layout for _, sm in runs}) == 1 and all(sm.f64 for _, sm in runs)
-    assert len({id(sm._run) for _, sm in runs}) == 1       # ... one compiled kernel
+    assert len({id(sm._runs[0]) for _, sm in runs}) == 1       # ... one compiled kernel
 
 
 _KEY = """
@@ -393,7 +412,7 @@ from cnn_array.models.stencil import StencilModel
 from cnn_array.patterns import make
 from templates.program import program_card
 m = StencilModel(program_card(library.load("EDGE"), make("random", 8, 8, 0), load_chip("falcon-fpga").formats))
-key = m._run._cache._index_key((), m._run.targetctx.codegen())[2]
+key = m._runs[0]._cache._index_key((), m._runs[0].targetctx.codegen())[2]
 """
 
 
@@ -419,7 +438,7 @@ img = make("random", 8, 8, 0)
 prog = program_card(library.load("EDGE"), img, load_chip("falcon-fpga").formats)
 m = StencilModel(prog, parallel=False)
 m.advance(m.initial(quantize(img.ravel(), prog.formats.state)), 1)
-ir = "\\n".join(m._run.inspect_llvm().values())
+ir = "\\n".join(m._runs[0].inspect_llvm().values())
 print(len(re.findall(r"call [^@]*@[^ (]*fixedpoint11kernels_f64", ir)), ir.count("@llvm.rint.v4f64("))
 """
 

@@ -5,7 +5,8 @@ step): ``csr`` (``cnn_array.models.fixed.FixedModel``: any net, pruned taps in C
 ``stencil`` (``cnn_array.models.stencil.StencilModel``: grid programs as streamed 3 x 3 planes).
 ``backend="auto"`` (default) takes the stencil path whenever the program allows it; ``threads="one"``
 runs the stencil kernel on the calling thread at every size ("auto": nets of ``PARALLEL_CELLS``
-cells or more split over the cores), which a real-time loop may prefer for its tail (docs/haptics.md).
+cells or more time the one-thread and the split kernel and run the faster, ``StencilModel.choice``),
+which a real-time loop may prefer for its tail (docs/haptics.md).
 This level is the reference every other digital level is compared against.
 
 A program larger than its chip's memories (the chip YAML's ``memory`` section) runs in tiles

@@ -21,6 +21,7 @@ Layout and measured speed: docs/fixed_point_model.md, docs/performance.md.
 from __future__ import annotations
 
 import math
+import time
 from functools import cache
 
 import numpy as np
@@ -28,6 +29,7 @@ import numba
 from numba import njit, prange
 
 from cnn_array.halo import fill_halo
+from cnn_array.models.kernel_choice import KernelChoice
 from cnn_array.models.fixed import FixedModel, FixedState, gather_rows, load_arrays, si_rows, trace_buffers
 from fixedpoint.kernels import dither_offset, ef_remainder, quantize_scaled
 from fixedpoint.kernels_f64 import EXACT_F64, cast_any, cast_sum_any, fit_any, rescale_any
@@ -609,9 +611,12 @@ class StencilModel:
     boundary rules (every shipped grid net and card does); otherwise use ``FixedModel``.
     Attributes a reader may want: ``f64`` (which back end runs), ``planes`` (the streamed
     coefficient planes), ``bn_*`` (bundles of nine planes run in one pass), ``pl_scalar`` (which
-    of the other taps are registers), ``parallel`` (rows split over the cores: the constructor's
-    ``parallel``, or by default nets of ``PARALLEL_CELLS`` cells or more), ``rows_run`` (the
-    grid rows a step computes: whole fixed rows at either end are left out).
+    of the other taps are registers), ``parallel`` (rows may be split over the cores: the
+    constructor's ``parallel``, or by default nets of ``PARALLEL_CELLS`` cells or more on a machine
+    with more than one numba thread), ``choice`` (by default on such nets: the
+    ``kernel_choice.KernelChoice`` that times the calls and runs the faster of the one-thread and
+    the split kernel; None when ``parallel`` was given), ``rows_run`` (the grid rows a step
+    computes: whole fixed rows at either end are left out).
 
     The model owns the padded state buffers a call runs on, so one model serves one caller at a
     time (two threads advancing the same model at once would share them); states are the caller's.
@@ -688,7 +693,12 @@ class StencilModel:
         has_bias = bool(prog.bias.any())
         self.bias = np.stack([self._flat(prog.bias[p].reshape(R, C)) for p in range(L)]).astype(word) \
             if has_bias else np.zeros((L, 1), word)
-        self.parallel = prog.n_cells >= PARALLEL_CELLS if parallel is None else bool(parallel)
+        threads = numba.get_num_threads()
+        if parallel is None:        # auto: large nets measure both kernels and run the faster
+            self.parallel = prog.n_cells >= PARALLEL_CELLS and threads > 1
+            self.choice = KernelChoice() if self.parallel else None
+        else:
+            self.parallel, self.choice = bool(parallel), None
         # rows of fixed cells only, at either end of the grid, are left out of the compute range
         # (their words never change; their neighbours still read them)
         live_rows = np.flatnonzero((~prog.fixed).reshape(R, C).any(axis=1))
@@ -697,7 +707,7 @@ class StencilModel:
         self.span = (r0 * P, (r1 - 1) * P + C) if r1 > r0 else (0, 0)
         span = self.span[1] - self.span[0]
         # blocks of about BLOCK words, as many per thread (the rows are split statically)
-        threads = numba.get_num_threads() if self.parallel else 1
+        threads = threads if self.parallel else 1
         nb = threads * max(1, round(span / BLOCK / threads))
         self.block = block_length(span, nb, L, np.dtype(word).itemsize)
         live = self._flat((~prog.fixed).reshape(R, C))
@@ -716,8 +726,9 @@ class StencilModel:
         self._load_cache: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         shaped = self.dp.shaped                              # both fits always checked (_cell_shaped)
         self.layout = (has_self_plane, has_bias, shaped or acc_max > self.dp.a_hi, shaped or self._du_may_overflow())
-        self._run = _kernel(self.dp.modes, (self.dp.ef, self.dp.dither), self.f64, self.layout, self.parallel,
-                            self.dp.narrow)
+        # (the one-thread and the split kernel; a kernel compiles or loads at its first call)
+        self._runs = tuple(_kernel(self.dp.modes, (self.dp.ef, self.dp.dither), self.f64, self.layout, split,
+                                   self.dp.narrow) for split in (False, True))
         # the kernel's argument groups that do not change between calls
         self._geom = (self.shape, self.block, self.span[0], self.span[1], self.rrule, self.crule, *self.rows_run)
         self._consts = self._pack_consts()
@@ -891,7 +902,7 @@ class StencilModel:
         # one kernel call packs the state into the padded buffers (they persist between calls: no
         # allocation or page faults per call), checks every word, runs the steps and unpacks
         ev = np.zeros(steps, np.int64)
-        bad = self._run(
+        bad = self._call(
             steps, self._geom, self._consts, self._bufs, (state.x, state.w, state.e, int(state.steps)),
             (load_k, load_coef, lw, self._not_held),
             (ev, state.events_per_cell), (int(trace_every), (tc // C + 1) * P + tc % C + 1 if tc.size else tc, tu, tw))
@@ -918,7 +929,7 @@ class StencilModel:
         f_scale, frac, lsb_u, lsb_w, h = self._held_consts
         hk, hc, hw, cells, vals = self._hold
         ev = np.zeros(steps, np.int64)
-        bad_x, bad_w, bad_in, n_loads, clipped, total = self._run(
+        bad_x, bad_w, bad_in, n_loads, clipped, total = self._call(
             steps, self._geom, self._consts, self._bufs, (state.x, state.w, state.e, int(state.steps)),
             (hk, hc, hw, (force, self._in_coef, cells, vals, f_scale, frac, float(force_limit), u, v, lsb_u, lsb_w, h)),
             (ev, state.events_per_cell), self._no_trace)
@@ -928,6 +939,18 @@ class StencilModel:
             self._refuse(state, bad_x, bad_w, bad_in)
         state.book(steps, ev)
         return ev, n_loads, clipped, total
+
+    def _call(self, steps: int, *args: object) -> tuple:
+        """One kernel call of ``steps`` steps: the split or the one-thread kernel as ``parallel``
+        says, or (threads auto on a large net) the one ``choice`` picks, timed for it."""
+        c = self.choice
+        if c is None:
+            return self._runs[self.parallel](steps, *args)
+        k = c.pick()
+        t0 = time.perf_counter()
+        out = self._runs[k](steps, *args)
+        c.record(k, time.perf_counter() - t0, steps)
+        return out
 
     def _refuse(self, state: FixedState, bad_x: int, bad_w: int, bad_in: bool) -> None:
         """ValueError naming the first word a call refused (the kernel ran no step then)."""

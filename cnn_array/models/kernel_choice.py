@@ -1,0 +1,117 @@
+"""Run-time choice between a model's one-thread and split kernels: measure both, run the faster.
+
+Both kernels compute the same words; which one is faster depends on the host at the moment, not on
+the program. On a virtual 2-vCPU host the split kernel ran the 100 x 100 haptic tick (18 steps, one
+parallel region per step) in 0.6 ms in some phases and 1.3-3.9 ms in others, against 1.0-1.7 ms on
+one thread (docs/performance.md, "Choosing the kernel at run time"): an idle vCPU that must be
+woken for every step can cost more than the step. A model whose threads are ``auto`` therefore
+times its calls (seconds per step) and keeps running whichever kernel is faster now.
+
+The policy (``KernelChoice``):
+
+- **explore**: the first calls alternate between the kernels, split first, until each has
+  ``explore`` timed calls; a kernel's first call is not timed (it may load or compile the kernel).
+  Then the faster by median runs.
+- **probe**: after ``every`` calls or ``probe_s`` seconds on the running kernel, whichever comes
+  first, one call runs the other kernel. If it took less than ``margin`` x
+  the running kernel's median (of its last ``window`` calls), the next call probes again, and a
+  second win switches. A probe costs one call on the slower kernel in ``every`` (0.4 % of the calls
+  at the default 256: below a p99), and a phase change is followed within about ``every`` calls;
+  calls of many steps (a 100-step array run: about 10 ms) are probed every ``probe_s`` (0.5 s)
+  instead, since the host's phases last seconds.
+
+Calls of zero steps are not timed. The choice changes timing only, never a word.
+"""
+from __future__ import annotations
+
+import statistics
+from collections import deque
+
+__all__ = ["KernelChoice", "ONE", "SPLIT"]
+
+ONE, SPLIT = 0, 1                    # kernel indices: the one-thread and the split kernel
+NAMES = ("one", "split")
+
+
+class KernelChoice:
+    """Which of two kernels giving the same results runs the next call, from their measured times.
+
+    ``pick()`` names the kernel for the next call (``ONE`` or ``SPLIT``); ``record(k, seconds,
+    steps)`` books that call's wall time. ``every``: calls between two probes of the other kernel;
+    ``probe_s``: seconds (wall, booked calls) on the running kernel after which the next call probes
+    even if ``every`` calls have not run; ``window``: calls per kernel in its running median;
+    ``margin``: a probe must take less than this
+    fraction of the running kernel's median to count as a win; ``explore``: timed calls per kernel
+    before the first choice.
+    """
+
+    def __init__(self, every: int = 256, window: int = 5, margin: float = 0.9, explore: int = 3,
+                 probe_s: float = 0.5) -> None:
+        if every < 1 or window < 1 or explore < 1 or not 0.0 < margin <= 1.0 or not probe_s > 0.0:
+            raise ValueError(f"KernelChoice: need every, window, explore >= 1, 0 < margin <= 1 and probe_s > 0, "
+                             f"got every={every}, window={window}, explore={explore}, margin={margin}, "
+                             f"probe_s={probe_s}")
+        self.every, self.margin, self.explore, self.probe_s = int(every), float(margin), int(explore), float(probe_s)
+        self._t: tuple[deque, deque] = (deque(maxlen=window), deque(maxlen=window))
+        self._seen = [0, 0]              # calls booked per kernel (the first one untimed)
+        self._timed = [0, 0]             # calls timed per kernel
+        self._cur = SPLIT
+        self._since = 0                  # calls on the running kernel since the last probe
+        self._since_s = 0.0              # their seconds
+        self._confirm = False            # the last probe won: probe again
+        self.switches = 0                # changes of the running kernel after exploring
+        self.probes = 0                  # probe calls after exploring
+
+    @property
+    def exploring(self) -> bool:
+        return min(self._timed) < self.explore
+
+    @property
+    def current(self) -> int:
+        """The kernel that runs between probes (``SPLIT`` until exploring ends)."""
+        return self._cur
+
+    def pick(self) -> int:
+        """The kernel for the next call."""
+        if self.exploring:
+            return SPLIT if self._seen[SPLIT] <= self._seen[ONE] else ONE
+        if self._confirm or self._since >= self.every or self._since_s >= self.probe_s:
+            return 1 - self._cur
+        return self._cur
+
+    def record(self, k: int, seconds: float, steps: int) -> None:
+        """Book a call of ``steps`` steps that ran kernel ``k`` in ``seconds`` s (wall)."""
+        if steps <= 0:
+            return
+        was_exploring = self.exploring
+        self._seen[k] += 1
+        if self._seen[k] == 1:           # a first call may load or compile its kernel
+            return
+        per = seconds / steps
+        self._t[k].append(per)
+        self._timed[k] += 1
+        if was_exploring:
+            if not self.exploring:
+                self._cur = min((ONE, SPLIT), key=self.median_s)
+            return
+        if k == self._cur:
+            self._since += 1
+            self._since_s += seconds
+            return
+        self.probes += 1
+        self._since, self._since_s = 0, 0.0
+        won = per < self.margin * self.median_s(self._cur)
+        if won and self._confirm:
+            self._cur, self._confirm = k, False
+            self.switches += 1
+        else:
+            self._confirm = won
+
+    def median_s(self, k: int) -> float:
+        """Median seconds per step of kernel ``k`` over its last ``window`` timed calls (inf: none)."""
+        return statistics.median(self._t[k]) if self._t[k] else float("inf")
+
+    def summary(self) -> dict[str, float | int | str]:
+        """The running kernel, each kernel's median s per step, and how often it probed and switched."""
+        return {"kernel": NAMES[self._cur], "one_s_per_step": self.median_s(ONE),
+                "split_s_per_step": self.median_s(SPLIT), "probes": self.probes, "switches": self.switches}

@@ -1,0 +1,98 @@
+"""The run-time kernel choice (``cnn_array.models.kernel_choice``), driven by synthetic timings.
+
+A fake host gives each kernel a time per step that changes in phases, as the 2-vCPU host's split
+kernel did (docs/performance.md); the choice must follow the faster kernel within a bounded number
+of calls and spend no more than its stated share of calls on probes.
+"""
+from __future__ import annotations
+
+import pytest
+
+from cnn_array.models.kernel_choice import ONE, SPLIT, KernelChoice
+
+
+def _drive(c: KernelChoice, times: list[tuple[float, float]], steps: int = 10) -> list[int]:
+    """Run one call per entry of ``times`` ((one, split) s per step); returns the kernels run."""
+    ran = []
+    for t in times:
+        k = c.pick()
+        c.record(k, t[k] * steps, steps)
+        ran.append(k)
+    return ran
+
+
+def test_explores_split_first_then_alternates_and_picks_the_faster():
+    c = KernelChoice(explore=3)
+    ran = _drive(c, [(1.0e-4, 0.6e-4)] * 8)
+    # each kernel's first call is untimed (it may compile), then three timed calls each
+    assert ran == [SPLIT, ONE] * 4 and not c.exploring and c.current == SPLIT
+    c = KernelChoice(explore=3)
+    _drive(c, [(1.0e-4, 2.0e-4)] * 8)
+    assert c.current == ONE and c.switches == 0
+
+
+def test_one_probe_win_does_not_switch_two_do():
+    # the one-thread kernel wins one probe, loses the confirming one: no switch
+    c2 = KernelChoice(every=2, explore=1)
+    _drive(c2, [(1.0e-4, 0.5e-4)] * 4)
+    k = c2.pick()
+    assert k == SPLIT
+    c2.record(k, 0.5e-3, 10)
+    c2.record(c2.pick(), 0.5e-3, 10)
+    probe = c2.pick()
+    assert probe == ONE
+    c2.record(probe, 0.1e-3, 10)                         # wins: 1e-5 < 0.9 x 5e-5
+    confirm = c2.pick()
+    assert confirm == ONE
+    c2.record(confirm, 2.0e-3, 10)                       # loses
+    assert c2.current == SPLIT and c2.pick() == SPLIT and c2.switches == 0
+
+
+@pytest.mark.parametrize("every", [16, 256])
+def test_follows_host_phases_within_two_probe_periods(every):
+    # split 0.6 then 1.6 then 0.6 x the one-thread time, in phases of 20 probe periods
+    one = 1.0e-4
+    phases = [0.6, 1.6, 0.6, 1.6]
+    n = 20 * every
+    c = KernelChoice(every=every)
+    ran = []
+    for f in phases:
+        ran.append(_drive(c, [(one, f * one)] * n))
+    for f, r in zip(phases, ran):
+        want = SPLIT if f < 1 else ONE
+        # after at most two probe periods (and the confirming call) the faster kernel runs ...
+        late = r[2 * every + 2:]
+        wrong = sum(k != want for k in late)
+        # ... except one probe per period of the other kernel: at most 1 / every of the calls
+        assert wrong <= len(late) // every + 1, (f, wrong)
+    assert c.switches == 3
+
+
+def test_probe_share_is_one_call_in_every_and_zero_step_calls_are_not_timed():
+    c = KernelChoice(every=100)
+    _drive(c, [(1.0e-4, 0.5e-4)] * 10_000)
+    assert c.current == SPLIT and c.switches == 0
+    assert abs(c.probes - 10_000 / 101) <= 2
+    before = (list(c._seen), c.probes)
+    for _ in range(5):
+        c.record(c.pick(), 1.0, 0)
+    assert (list(c._seen), c.probes) == before
+    s = c.summary()
+    assert s["kernel"] == "split" and s["split_s_per_step"] == pytest.approx(0.5e-4)
+
+
+def test_long_calls_are_probed_every_probe_s_seconds():
+    # 60 ms calls on the running kernel: the 0.5 s probe period comes after 9 of them, long
+    # before the 256 calls of ``every``; a phase change is then followed within a few seconds
+    c = KernelChoice(every=256, probe_s=0.5)
+    ran = _drive(c, [(1.2e-2, 0.6e-2)] * 1100)
+    assert c.current == SPLIT and abs(c.probes - 1092 / 10) <= 2, c.probes
+    ran = _drive(c, [(0.6e-2, 1.2e-2)] * 30)
+    assert c.current == ONE and ran[-10:].count(ONE) >= 9            # (one probe per period)
+
+
+@pytest.mark.parametrize("kw", [{"every": 0}, {"window": 0}, {"explore": 0}, {"margin": 0.0}, {"margin": 1.5},
+                                {"probe_s": 0.0}])
+def test_rejects_a_policy_that_could_not_choose(kw):
+    with pytest.raises(ValueError, match="KernelChoice: need"):
+        KernelChoice(**kw)
