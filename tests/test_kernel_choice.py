@@ -24,28 +24,32 @@ def _drive(c: KernelChoice, times: list[tuple[float, float]], steps: int = 10) -
 def test_explores_split_first_then_alternates_and_picks_the_faster():
     c = KernelChoice(explore=3)
     ran = _drive(c, [(1.0e-4, 0.6e-4)] * 8)
-    # each kernel's first call is untimed (it may compile), then three timed calls each
-    assert ran == [SPLIT, ONE] * 4 and not c.exploring and c.current == SPLIT
+    # a change of kernel is untimed (it may compile, or wake a sleeping thread), then three timed calls each
+    assert ran == [SPLIT] * 4 + [ONE] * 4 and not c.exploring and c.current == SPLIT
     c = KernelChoice(explore=3)
     _drive(c, [(1.0e-4, 2.0e-4)] * 8)
     assert c.current == ONE and c.switches == 0
 
 
-def test_one_probe_win_does_not_switch_two_do():
-    # the one-thread kernel wins one probe, loses the confirming one: no switch
-    c2 = KernelChoice(every=2, explore=1)
-    _drive(c2, [(1.0e-4, 0.5e-4)] * 4)
-    k = c2.pick()
-    assert k == SPLIT
-    c2.record(k, 0.5e-3, 10)
-    c2.record(c2.pick(), 0.5e-3, 10)
-    probe = c2.pick()
-    assert probe == ONE
-    c2.record(probe, 0.1e-3, 10)                         # wins: 1e-5 < 0.9 x 5e-5
-    confirm = c2.pick()
-    assert confirm == ONE
-    c2.record(confirm, 2.0e-3, 10)                       # loses
-    assert c2.current == SPLIT and c2.pick() == SPLIT and c2.switches == 0
+def _book(c: KernelChoice, want: int, per_step: float) -> None:
+    """One call of 10 steps: ``c`` must pick ``want``; it ran at ``per_step`` s per step."""
+    k = c.pick()
+    assert k == want, (k, want)
+    c.record(k, per_step * 10, 10)
+
+
+@pytest.mark.parametrize("confirm_wins", [False, True])
+def test_one_probe_win_does_not_switch_two_do(confirm_wins):
+    c = KernelChoice(every=2, explore=1)
+    _drive(c, [(1.0e-4, 0.5e-4)] * 4)                    # explore: split, then one thread
+    assert c.current == SPLIT and not c.exploring
+    for _ in range(3):                                   # a warm-up and two timed calls (every = 2)
+        _book(c, SPLIT, 0.5e-4)
+    _book(c, ONE, 9.9)                                   # the probe's warm-up: not timed
+    _book(c, ONE, 0.1e-4)                                # wins: 1e-5 < 0.9 x 5e-5
+    _book(c, ONE, 0.1e-4 if confirm_wins else 2.0e-4)    # the confirming probe
+    assert c.switches == int(confirm_wins) and c.current == (ONE if confirm_wins else SPLIT)
+    assert c.median_s(ONE) < 1.0                         # the warm-up was not booked
 
 
 @pytest.mark.parametrize("every", [16, 256])
@@ -63,8 +67,8 @@ def test_follows_host_phases_within_two_probe_periods(every):
         # after at most two probe periods (and the confirming call) the faster kernel runs ...
         late = r[2 * every + 2:]
         wrong = sum(k != want for k in late)
-        # ... except one probe per period of the other kernel: at most 1 / every of the calls
-        assert wrong <= len(late) // every + 1, (f, wrong)
+        # ... except a probe (a warm-up and a timed call) per period: at most 2 / every of the calls
+        assert wrong <= 2 * (len(late) // every + 1), (f, wrong)
     assert c.switches == 3
 
 
@@ -72,21 +76,23 @@ def test_probe_share_is_one_call_in_every_and_zero_step_calls_are_not_timed():
     c = KernelChoice(every=100)
     _drive(c, [(1.0e-4, 0.5e-4)] * 10_000)
     assert c.current == SPLIT and c.switches == 0
-    assert abs(c.probes - 10_000 / 101) <= 2
-    before = (list(c._seen), c.probes)
+    # a period: a warm-up and 100 timed calls on the split kernel, a warm-up and a timed probe
+    assert abs(c.probes - 10_000 / 103) <= 2
+    before = (list(c._timed), c.probes, c._last)
     for _ in range(5):
         c.record(c.pick(), 1.0, 0)
-    assert (list(c._seen), c.probes) == before
+    assert (list(c._timed), c.probes, c._last) == before
     s = c.summary()
     assert s["kernel"] == "split" and s["split_s_per_step"] == pytest.approx(0.5e-4)
 
 
 def test_long_calls_are_probed_every_probe_s_seconds():
-    # 60 ms calls on the running kernel: the 0.5 s probe period comes after 9 of them, long
+    # 60 ms calls on the running kernel: the 0.5 s probe period comes after 9 timed ones, long
     # before the 256 calls of ``every``; a phase change is then followed within a few seconds
     c = KernelChoice(every=256, probe_s=0.5)
     ran = _drive(c, [(1.2e-2, 0.6e-2)] * 1100)
-    assert c.current == SPLIT and abs(c.probes - 1092 / 10) <= 2, c.probes
+    # a period: a warm-up and 9 timed calls on the split kernel, a warm-up and a timed probe
+    assert c.current == SPLIT and abs(c.probes - 1092 / 12) <= 2, c.probes
     ran = _drive(c, [(0.6e-2, 1.2e-2)] * 30)
     assert c.current == ONE and ran[-10:].count(ONE) >= 9            # (one probe per period)
 

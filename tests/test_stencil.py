@@ -329,6 +329,8 @@ def test_threads_auto_switching_kernels_call_by_call_keeps_the_words():
     prog = _large()
     auto, one = StencilModel(prog), StencilModel(prog, parallel=False)
     auto.choice = KernelChoice(every=1, explore=1, margin=1.0)
+    ran, book = [], auto.choice.record
+    auto.choice.record = lambda k, sec, n: (ran.append(k), book(k, sec, n))
     rng = np.random.default_rng(19)
     x0, w0 = random_state(rng, prog)
     a, b = auto.initial(x0, w0), one.initial(x0, w0)
@@ -337,7 +339,8 @@ def test_threads_auto_switching_kernels_call_by_call_keeps_the_words():
         words = rng.integers(-4000, 4000, (3, 3, 3))
         auto.advance(a, 3, cells, words)
         one.advance(b, 3, cells, words)
-    assert auto.choice._seen[0] >= 3 and auto.choice._seen[1] >= 3 and auto.choice.probes >= 2
+    changes = sum(p != q for p, q in zip(ran, ran[1:]))
+    assert ran.count(0) >= 3 and ran.count(1) >= 3 and changes >= 3 and auto.choice.probes >= 1, ran
     assert np.array_equal(a.x, b.x) and np.array_equal(a.w, b.w) and not np.array_equal(a.x, x0)
     assert np.array_equal(a.events_per_cell, b.events_per_cell) and a.events_per_step == b.events_per_step
 

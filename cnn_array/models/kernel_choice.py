@@ -9,17 +9,20 @@ times its calls (seconds per step) and keeps running whichever kernel is faster 
 
 The policy (``KernelChoice``):
 
-- **explore**: the first calls alternate between the kernels, split first, until each has
-  ``explore`` timed calls; a kernel's first call is not timed (it may load or compile the kernel).
-  Then the faster by median runs.
+- **warm-up**: a call whose kernel differs from the previous call's is not timed. The first call
+  of a kernel may load or compile it, and the split kernel's first call after a stretch on one
+  thread wakes a worker whose vCPU has gone idle: measured on that host, such calls ran 1.2-1.5x
+  the split kernel's running time, and timing them made the choice keep one thread in phases
+  where the split kernel was faster.
+- **explore**: the split kernel runs until it has ``explore`` timed calls, then the one-thread
+  kernel; then the faster by median runs.
 - **probe**: after ``every`` calls or ``probe_s`` seconds on the running kernel, whichever comes
-  first, one call runs the other kernel. If it took less than ``margin`` x
-  the running kernel's median (of its last ``window`` calls), the next call probes again, and a
-  second win switches. A probe costs one call on the slower kernel in ``every`` (0.4 % of the calls
-  at the default 256: below a p99), and a phase change is followed within about ``every`` calls;
-  calls of many steps (a 100-step array run: about 10 ms) are probed every ``probe_s`` (0.5 s)
-  instead, since the host's phases last seconds.
-
+  first, the other kernel runs: a warm-up call and a timed one. If the timed call took less than
+  ``margin`` x the running kernel's median (of its last ``window`` calls), the next call probes
+  again, and a second win switches. A probe costs two calls on the slower kernel in ``every``
+  (0.8 % of the calls at the default 256: below a p99), and a phase change is followed within
+  about ``every`` calls; calls of many steps (a 100-step array run: about 10 ms) are probed every
+  ``probe_s`` (0.5 s) instead, since the host's phases last seconds.
 Calls of zero steps are not timed. The choice changes timing only, never a word.
 """
 from __future__ import annotations
@@ -53,14 +56,14 @@ class KernelChoice:
                              f"probe_s={probe_s}")
         self.every, self.margin, self.explore, self.probe_s = int(every), float(margin), int(explore), float(probe_s)
         self._t: tuple[deque, deque] = (deque(maxlen=window), deque(maxlen=window))
-        self._seen = [0, 0]              # calls booked per kernel (the first one untimed)
+        self._last = -1                  # the kernel of the last booked call
         self._timed = [0, 0]             # calls timed per kernel
         self._cur = SPLIT
         self._since = 0                  # calls on the running kernel since the last probe
         self._since_s = 0.0              # their seconds
         self._confirm = False            # the last probe won: probe again
         self.switches = 0                # changes of the running kernel after exploring
-        self.probes = 0                  # probe calls after exploring
+        self.probes = 0                  # timed probe calls after exploring
 
     @property
     def exploring(self) -> bool:
@@ -74,7 +77,7 @@ class KernelChoice:
     def pick(self) -> int:
         """The kernel for the next call."""
         if self.exploring:
-            return SPLIT if self._seen[SPLIT] <= self._seen[ONE] else ONE
+            return SPLIT if self._timed[SPLIT] < self.explore else ONE
         if self._confirm or self._since >= self.every or self._since_s >= self.probe_s:
             return 1 - self._cur
         return self._cur
@@ -84,8 +87,8 @@ class KernelChoice:
         if steps <= 0:
             return
         was_exploring = self.exploring
-        self._seen[k] += 1
-        if self._seen[k] == 1:           # a first call may load or compile its kernel
+        if k != self._last:              # warm-up: a change of kernel is not timed
+            self._last = k
             return
         per = seconds / steps
         self._t[k].append(per)
