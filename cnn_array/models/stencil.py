@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from functools import cache
 
 import numpy as np
@@ -30,6 +31,7 @@ from numba import njit, prange
 
 from cnn_array.halo import fill_halo
 from cnn_array.models.kernel_choice import KernelChoice
+from cnn_array.models.spin_barrier import SYNC_WORDS, barrier, rendezvous
 from cnn_array.models.fixed import FixedModel, FixedState, gather_rows, load_arrays, si_rows, trace_buffers
 from fixedpoint.kernels import dither_offset, ef_remainder, quantize_scaled
 from fixedpoint.kernels_f64 import EXACT_F64, cast_any, cast_sum_any, fit_any, rescale_any
@@ -48,6 +50,7 @@ PARALLEL_CELLS = 4096               # nets at least this large split blocks over
 # 7-10 % faster on one thread at 2500-10000 cells, 7 % on the 512 x 512 EDGE card, the same at
 # 128 x 128 x 3 on two threads (docs/performance.md)
 BLOCK = 4096
+ABANDONED = -2                     # the kernel's first result when the split kernel's threads did not all start
 # the accumulator rows of a block (one per layer, n words each) must not start just below one
 # another modulo 4 KiB: a load whose address matches an earlier store's in its low 12 bits is held
 # back as if it overlapped it (4K aliasing), and in the bundle loop every accumulator load follows
@@ -293,7 +296,7 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
         loads are gathered from it here instead, quantized once (``Program.force_words``) and held
         over every step, the clipped words booked as events of their cells, and the SI state
         written into held's (u, v) after the steps; one call per haptic tick."""
-        shape, blk, c_lo, c_hi, rrule, crule, r0, r1 = geom
+        shape, blk, c_lo, c_hi, rrule, crule, r0, r1, threads = geom
         L, R2, P = shape
         # the program's constants, packed in a few groups (``StencilModel._pack_consts``: one
         # argument each costs the dispatcher about 0.2 us per call)
@@ -316,7 +319,7 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
         pl_value = wconst[h[15]:h[16]]
         self_plane = wconst[h[16]:h[17]].reshape((L, (h[17] - h[16]) // L))
         bias = wconst[h[17]:h[18]].reshape((L, (h[18] - h[17]) // L))
-        xs, ws, ev_flat, es = bufs
+        xs, ws, ev_flat, es, sync = bufs
         state_x, state_w, state_e, k_start = io
         load_k, load_coef, load_words, held = loads
         force, in_coef, hold_cells, hold_vals, f_scale, frac, f_lim, si_u, si_v, cu, cw, hh = held
@@ -356,224 +359,243 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
         ev_blk = np.empty(nb, np.int64)
         for b in range(nb):
             ev_blk[b] = 0
+        # one parallel region per call: the split kernel's threads take fixed runs of blocks and
+        # meet twice a step at a spinning barrier (``spin_barrier``: the region's start can cost
+        # more than a step on a virtual host); the one-thread kernel runs the same loops once
+        n_thr = min(threads, nb) if parallel else 1
+        for i in range(SYNC_WORDS):
+            sync[i] = 0
+        for tid in prange(n_thr):
+            # the steps run only once every thread of the region is in, else in none of them (the
+            # model then reruns the call on one thread)
+            my_steps = steps if n_thr == 1 or rendezvous(sync, n_thr) else 0
+            b_lo = tid * nb // n_thr
+            b_hi = (tid + 1) * nb // n_thr
+            gen = 0
+            for k in range(my_steps):
+                cur = k & 1
+                x = xs[cur]
+                xn = xs[1 - cur]
+                w = ws[cur]
+                wn = ws[1 - cur]
+                for b in range(b_lo, b_hi):
+                    # every inner loop runs over 1-D views with a range() index: numba then drops its
+                    # negative-index checks and the loops vectorise (4x faster than 2-D indexing)
+                    k0 = c_lo + b * blk
+                    n = min(blk, c_hi - k0)
+                    o = k0 + P + 1
+                    acc = np.empty((L, n), dtype=word)
+                    blk_ev = 0
+                    hot = ev_blk[b] > 0                     # events in this block last step
+                    for p in range(L):
+                        if has_bias:
+                            acc[p, :] = bias[p, k0:k0 + n]
+                        elif lay_set[p] == 0:
+                            acc[p, :] = 0
+                    # bundles: 3 source words (layer, offset) feed 3 destination layers, 9 planes in
+                    # one pass: each source word is loaded once for three taps and each accumulator
+                    # once for three, which is what bounds this loop (load ports, not multipliers)
+                    for u in range(bn_dst.shape[0]):
+                        a0 = acc[bn_dst[u, 0]]
+                        a1 = acc[bn_dst[u, 1]]
+                        a2 = acc[bn_dst[u, 2]]
+                        x0 = x[bn_q[u, 0], o + bn_off[u, 0]:o + bn_off[u, 0] + n]
+                        x1 = x[bn_q[u, 1], o + bn_off[u, 1]:o + bn_off[u, 1] + n]
+                        x2 = x[bn_q[u, 2], o + bn_off[u, 2]:o + bn_off[u, 2] + n]
+                        c00 = planes[bn_row[u, 0, 0], k0:k0 + n]
+                        c01 = planes[bn_row[u, 0, 1], k0:k0 + n]
+                        c02 = planes[bn_row[u, 0, 2], k0:k0 + n]
+                        c10 = planes[bn_row[u, 1, 0], k0:k0 + n]
+                        c11 = planes[bn_row[u, 1, 1], k0:k0 + n]
+                        c12 = planes[bn_row[u, 1, 2], k0:k0 + n]
+                        c20 = planes[bn_row[u, 2, 0], k0:k0 + n]
+                        c21 = planes[bn_row[u, 2, 1], k0:k0 + n]
+                        c22 = planes[bn_row[u, 2, 2], k0:k0 + n]
+                        if bn_set[u] != 0 and not has_bias:
+                            # the first bundle into these layers sets their accumulators (no zeroing pass)
+                            for t in range(n):
+                                y0 = _out(word(x0[t]), one, kind)
+                                y1 = _out(word(x1[t]), one, kind)
+                                y2 = _out(word(x2[t]), one, kind)
+                                a0[t] = word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
+                                a1[t] = word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
+                                a2[t] = word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
+                        else:
+                            for t in range(n):
+                                y0 = _out(word(x0[t]), one, kind)
+                                y1 = _out(word(x1[t]), one, kind)
+                                y2 = _out(word(x2[t]), one, kind)
+                                # left to right: with contraction each product is one fused multiply-add
+                                a0[t] = a0[t] + word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
+                                a1[t] = a1[t] + word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
+                                a2[t] = a2[t] + word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
+                    for p in range(L):
+                        ap = acc[p]
+                        # the other streamed planes three at a time, then space-invariant taps (registers)
+                        j_end = pl_start[p] + pl_streamed[p]
+                        j = pl_start[p]
+                        while j < j_end:
+                            c0 = planes[pl_row[j], k0:k0 + n]
+                            x0 = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
+                            if j + 3 <= j_end:
+                                c1 = planes[pl_row[j + 1], k0:k0 + n]
+                                x1 = x[pl_q[j + 1], o + pl_off[j + 1]:o + pl_off[j + 1] + n]
+                                c2 = planes[pl_row[j + 2], k0:k0 + n]
+                                x2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
+                                for t in range(n):
+                                    ap[t] = (ap[t] + word(c0[t]) * _out(word(x0[t]), one, kind)
+                                             + word(c1[t]) * _out(word(x1[t]), one, kind)
+                                             + word(c2[t]) * _out(word(x2[t]), one, kind))
+                                j += 3
+                            else:
+                                for t in range(n):
+                                    ap[t] += word(c0[t]) * _out(word(x0[t]), one, kind)
+                                j += 1
+                        # registers three at a time too: one accumulator load and store per three taps
+                        j_end = pl_start[p + 1]
+                        while j < j_end:
+                            xq = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
+                            cv = pl_value[j]
+                            if j + 3 <= j_end:
+                                xq1 = x[pl_q[j + 1], o + pl_off[j + 1]:o + pl_off[j + 1] + n]
+                                xq2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
+                                cv1 = pl_value[j + 1]
+                                cv2 = pl_value[j + 2]
+                                for t in range(n):
+                                    ap[t] = (ap[t] + cv * _out(word(xq[t]), one, kind) + cv1 * _out(word(xq1[t]), one, kind)
+                                             + cv2 * _out(word(xq2[t]), one, kind))
+                                j += 3
+                            else:
+                                for t in range(n):
+                                    ap[t] += cv * _out(word(xq[t]), one, kind)
+                                j += 1
+                        for t in range(n_loads):               # input words of the loaded cells
+                            kk = load_k[t] - k0
+                            if kk >= 0 and kk < n:
+                                ap[kk] += word(load_coef[t] * load_words[0 if holding else k, t, p])
+                        xp = x[p, o:o + n]
+                        xnp = xn[p, o:o + n]
+                        wp = w[p, o:o + n]
+                        wnp = wn[p, o:o + n]
+                        scp = self_plane[p, k0:k0 + n] if has_self_plane else self_plane[p, 0:1]
+                        # every cell of the block is updated without a per-cell branch (vectorises);
+                        # fixed cells and halo columns get their words back afterwards; events are
+                        # booked per live cell in a block that had some last step, else counted and
+                        # (usually none) booked only if there are any
+                        lm = live_mask[k0:k0 + n]
+                        evb = ev_flat[k0:k0 + n]
+                        flagged = 0
+                        # two loops on purpose: one loop with the `hot` test inside does not vectorise
+                        # (measured 1.2x slower at 128 x 128 x 3, 1.8x on 512 x 512 EDGE)
+                        if shaped:
+                            # noise-shaped casts (second order): remainders and dither offsets per
+                            # cell, events booked per live cell as they come
+                            ewp = es[cur, 0, p, o:o + n]
+                            eup = es[cur, 1, p, o:o + n]
+                            ewn = es[1 - cur, 0, p, o:o + n]
+                            eun = es[1 - cur, 1, p, o:o + n]
+                            for t in range(n):
+                                dw = word(0)
+                                dq = word(0)
+                                if dither:                  # global cell of padded flat index o + t
+                                    cell = ((o + t) // P - 1) * (P - 2) + (o + t) % P - 1
+                                    g = 2 * (p * n_cells + cell)
+                                    dw = word(dither_offset(seed, k_start + k, g, d))
+                                    dq = word(dither_offset(seed, k_start + k, g + 1, dv))
+                                nx, nw, e0, e1, e = _cell_shaped(ap[t], word(xp[t]), word(wp[t]), ewp[t], eup[t], dw, dq,
+                                                                 scp[t] if has_self_plane else self_const, kind, modes, c,
+                                                                 ef)
+                                xnp[t] = nx
+                                wnp[t] = nw
+                                ewn[t] = e0
+                                eun[t] = e1
+                                e &= lm[t]
+                                evb[t] += e
+                                blk_ev += e
+                        elif kind < 2 and hot:
+                            # second order: the w words in one pass, then the x words from them, the
+                            # same arithmetic as ``_cell`` (two short dependency chains per cell keep
+                            # more cells in flight than one long one: the one-thread step runs 5 %
+                            # faster)
+                            for t in range(n):
+                                nw, e = _cell_w(ap[t], word(wp[t]), scp[t] if has_self_plane else self_const, modes, c,
+                                                acc_check)
+                                wnp[t] = nw
+                                e &= lm[t]
+                                evb[t] += e
+                                blk_ev += e
+                            for t in range(n):
+                                nx, e = _cell_x(word(xp[t]), wnp[t] if kind == KIND_SYMPLECTIC else word(wp[t]), modes,
+                                                c, du_check)
+                                xnp[t] = nx
+                                e &= lm[t]
+                                evb[t] += e
+                                blk_ev += e
+                        elif kind < 2:
+                            for t in range(n):
+                                nw, e = _cell_w(ap[t], word(wp[t]), scp[t] if has_self_plane else self_const, modes, c,
+                                                acc_check)
+                                wnp[t] = nw
+                                flagged += e
+                            for t in range(n):
+                                nx, e = _cell_x(word(xp[t]), wnp[t] if kind == KIND_SYMPLECTIC else word(wp[t]), modes,
+                                                c, du_check)
+                                xnp[t] = nx
+                                flagged += e
+                        elif hot:
+                            # the block had events last step (a net that saturates keeps doing so):
+                            # book them per live cell as they come instead of counting them twice
+                            for t in range(n):
+                                nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]),
+                                                  scp[t] if has_self_plane else self_const, kind, modes, c, checks)
+                                xnp[t] = nx
+                                e &= lm[t]
+                                evb[t] += e
+                                blk_ev += e
+                        else:
+                            for t in range(n):
+                                nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]),
+                                                  scp[t] if has_self_plane else self_const, kind, modes, c, checks)
+                                xnp[t] = nx
+                                flagged += e
+                        for f in range(still_start[b], still_start[b + 1]):
+                            t = still_k[f] - k0
+                            xnp[t] = xp[t]
+                            if kind < 2:
+                                wnp[t] = wp[t]
+                            if shaped:
+                                es[1 - cur, 0, p, o + t] = es[cur, 0, p, o + t]
+                                es[1 - cur, 1, p, o + t] = es[cur, 1, p, o + t]
+                        if flagged:
+                            # rare: a quiet block has events; recount them per live cell from the same
+                            # inputs (the old words and the tap sums are still there)
+                            for t in range(n):
+                                e = _cell(ap[t], word(xp[t]), word(wp[t]), scp[t] if has_self_plane else self_const,
+                                          kind, modes, c, checks)[2] & lm[t]
+                                evb[t] += e
+                                blk_ev += e
+                    ev_blk[b] = blk_ev
+                gen = barrier(sync, n_thr, gen)
+                if tid == 0:                    # the step's serial part, between two barriers
+                    _fill_halo(xn, R2 - 2, P - 2, rrule, crule)
+                    n_ev = 0
+                    for b in range(nb):
+                        n_ev += ev_blk[b]
+                    ev_step[k] = n_ev
+                    if trace_every > 0 and (k + 1) % trace_every == 0:        # as fixed.record_trace
+                        row = (k + 1) // trace_every - 1
+                        if row < trace_u.shape[0]:
+                            wt = wn if kind < 2 else ws[0]
+                            for p in range(L):
+                                for t in range(trace_k.size):
+                                    trace_u[row, p, t] = np.int64(xn[p, trace_k[t]])
+                                    trace_w[row, p, t] = np.int64(wt[p, trace_k[t]])
+                gen = barrier(sync, n_thr, gen)
+        if n_thr > 1 and sync[0] < 0:
+            return ABANDONED, -1, False, n_loads, 0, 0  # no step ran
         ev_total = 0
         for k in range(steps):
-            cur = k & 1
-            x = xs[cur]
-            xn = xs[1 - cur]
-            w = ws[cur]
-            wn = ws[1 - cur]
-            for b in prange(nb):
-                # every inner loop runs over 1-D views with a range() index: numba then drops its
-                # negative-index checks and the loops vectorise (4x faster than 2-D indexing)
-                k0 = c_lo + b * blk
-                n = min(blk, c_hi - k0)
-                o = k0 + P + 1
-                acc = np.empty((L, n), dtype=word)
-                blk_ev = 0
-                hot = ev_blk[b] > 0                     # events in this block last step
-                for p in range(L):
-                    if has_bias:
-                        acc[p, :] = bias[p, k0:k0 + n]
-                    elif lay_set[p] == 0:
-                        acc[p, :] = 0
-                # bundles: 3 source words (layer, offset) feed 3 destination layers, 9 planes in
-                # one pass: each source word is loaded once for three taps and each accumulator
-                # once for three, which is what bounds this loop (load ports, not multipliers)
-                for u in range(bn_dst.shape[0]):
-                    a0 = acc[bn_dst[u, 0]]
-                    a1 = acc[bn_dst[u, 1]]
-                    a2 = acc[bn_dst[u, 2]]
-                    x0 = x[bn_q[u, 0], o + bn_off[u, 0]:o + bn_off[u, 0] + n]
-                    x1 = x[bn_q[u, 1], o + bn_off[u, 1]:o + bn_off[u, 1] + n]
-                    x2 = x[bn_q[u, 2], o + bn_off[u, 2]:o + bn_off[u, 2] + n]
-                    c00 = planes[bn_row[u, 0, 0], k0:k0 + n]
-                    c01 = planes[bn_row[u, 0, 1], k0:k0 + n]
-                    c02 = planes[bn_row[u, 0, 2], k0:k0 + n]
-                    c10 = planes[bn_row[u, 1, 0], k0:k0 + n]
-                    c11 = planes[bn_row[u, 1, 1], k0:k0 + n]
-                    c12 = planes[bn_row[u, 1, 2], k0:k0 + n]
-                    c20 = planes[bn_row[u, 2, 0], k0:k0 + n]
-                    c21 = planes[bn_row[u, 2, 1], k0:k0 + n]
-                    c22 = planes[bn_row[u, 2, 2], k0:k0 + n]
-                    if bn_set[u] != 0 and not has_bias:
-                        # the first bundle into these layers sets their accumulators (no zeroing pass)
-                        for t in range(n):
-                            y0 = _out(word(x0[t]), one, kind)
-                            y1 = _out(word(x1[t]), one, kind)
-                            y2 = _out(word(x2[t]), one, kind)
-                            a0[t] = word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
-                            a1[t] = word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
-                            a2[t] = word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
-                    else:
-                        for t in range(n):
-                            y0 = _out(word(x0[t]), one, kind)
-                            y1 = _out(word(x1[t]), one, kind)
-                            y2 = _out(word(x2[t]), one, kind)
-                            # left to right: with contraction each product is one fused multiply-add
-                            a0[t] = a0[t] + word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
-                            a1[t] = a1[t] + word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
-                            a2[t] = a2[t] + word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
-                for p in range(L):
-                    ap = acc[p]
-                    # the other streamed planes three at a time, then space-invariant taps (registers)
-                    j_end = pl_start[p] + pl_streamed[p]
-                    j = pl_start[p]
-                    while j < j_end:
-                        c0 = planes[pl_row[j], k0:k0 + n]
-                        x0 = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
-                        if j + 3 <= j_end:
-                            c1 = planes[pl_row[j + 1], k0:k0 + n]
-                            x1 = x[pl_q[j + 1], o + pl_off[j + 1]:o + pl_off[j + 1] + n]
-                            c2 = planes[pl_row[j + 2], k0:k0 + n]
-                            x2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
-                            for t in range(n):
-                                ap[t] = (ap[t] + word(c0[t]) * _out(word(x0[t]), one, kind)
-                                         + word(c1[t]) * _out(word(x1[t]), one, kind)
-                                         + word(c2[t]) * _out(word(x2[t]), one, kind))
-                            j += 3
-                        else:
-                            for t in range(n):
-                                ap[t] += word(c0[t]) * _out(word(x0[t]), one, kind)
-                            j += 1
-                    # registers three at a time too: one accumulator load and store per three taps
-                    j_end = pl_start[p + 1]
-                    while j < j_end:
-                        xq = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
-                        cv = pl_value[j]
-                        if j + 3 <= j_end:
-                            xq1 = x[pl_q[j + 1], o + pl_off[j + 1]:o + pl_off[j + 1] + n]
-                            xq2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
-                            cv1 = pl_value[j + 1]
-                            cv2 = pl_value[j + 2]
-                            for t in range(n):
-                                ap[t] = (ap[t] + cv * _out(word(xq[t]), one, kind) + cv1 * _out(word(xq1[t]), one, kind)
-                                         + cv2 * _out(word(xq2[t]), one, kind))
-                            j += 3
-                        else:
-                            for t in range(n):
-                                ap[t] += cv * _out(word(xq[t]), one, kind)
-                            j += 1
-                    for t in range(n_loads):               # input words of the loaded cells
-                        kk = load_k[t] - k0
-                        if kk >= 0 and kk < n:
-                            ap[kk] += word(load_coef[t] * load_words[0 if holding else k, t, p])
-                    xp = x[p, o:o + n]
-                    xnp = xn[p, o:o + n]
-                    wp = w[p, o:o + n]
-                    wnp = wn[p, o:o + n]
-                    scp = self_plane[p, k0:k0 + n] if has_self_plane else self_plane[p, 0:1]
-                    # every cell of the block is updated without a per-cell branch (vectorises);
-                    # fixed cells and halo columns get their words back afterwards; events are
-                    # booked per live cell in a block that had some last step, else counted and
-                    # (usually none) booked only if there are any
-                    lm = live_mask[k0:k0 + n]
-                    evb = ev_flat[k0:k0 + n]
-                    flagged = 0
-                    # two loops on purpose: one loop with the `hot` test inside does not vectorise
-                    # (measured 1.2x slower at 128 x 128 x 3, 1.8x on 512 x 512 EDGE)
-                    if shaped:
-                        # noise-shaped casts (second order): remainders and dither offsets per
-                        # cell, events booked per live cell as they come
-                        ewp = es[cur, 0, p, o:o + n]
-                        eup = es[cur, 1, p, o:o + n]
-                        ewn = es[1 - cur, 0, p, o:o + n]
-                        eun = es[1 - cur, 1, p, o:o + n]
-                        for t in range(n):
-                            dw = word(0)
-                            dq = word(0)
-                            if dither:                  # global cell of padded flat index o + t
-                                cell = ((o + t) // P - 1) * (P - 2) + (o + t) % P - 1
-                                g = 2 * (p * n_cells + cell)
-                                dw = word(dither_offset(seed, k_start + k, g, d))
-                                dq = word(dither_offset(seed, k_start + k, g + 1, dv))
-                            nx, nw, e0, e1, e = _cell_shaped(ap[t], word(xp[t]), word(wp[t]), ewp[t], eup[t], dw, dq,
-                                                             scp[t] if has_self_plane else self_const, kind, modes, c,
-                                                             ef)
-                            xnp[t] = nx
-                            wnp[t] = nw
-                            ewn[t] = e0
-                            eun[t] = e1
-                            e &= lm[t]
-                            evb[t] += e
-                            blk_ev += e
-                    elif kind < 2 and hot:
-                        # second order: the w words in one pass, then the x words from them, the
-                        # same arithmetic as ``_cell`` (two short dependency chains per cell keep
-                        # more cells in flight than one long one: the one-thread step runs 5 %
-                        # faster)
-                        for t in range(n):
-                            nw, e = _cell_w(ap[t], word(wp[t]), scp[t] if has_self_plane else self_const, modes, c,
-                                            acc_check)
-                            wnp[t] = nw
-                            e &= lm[t]
-                            evb[t] += e
-                            blk_ev += e
-                        for t in range(n):
-                            nx, e = _cell_x(word(xp[t]), wnp[t] if kind == KIND_SYMPLECTIC else word(wp[t]), modes,
-                                            c, du_check)
-                            xnp[t] = nx
-                            e &= lm[t]
-                            evb[t] += e
-                            blk_ev += e
-                    elif kind < 2:
-                        for t in range(n):
-                            nw, e = _cell_w(ap[t], word(wp[t]), scp[t] if has_self_plane else self_const, modes, c,
-                                            acc_check)
-                            wnp[t] = nw
-                            flagged += e
-                        for t in range(n):
-                            nx, e = _cell_x(word(xp[t]), wnp[t] if kind == KIND_SYMPLECTIC else word(wp[t]), modes,
-                                            c, du_check)
-                            xnp[t] = nx
-                            flagged += e
-                    elif hot:
-                        # the block had events last step (a net that saturates keeps doing so):
-                        # book them per live cell as they come instead of counting them twice
-                        for t in range(n):
-                            nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]),
-                                              scp[t] if has_self_plane else self_const, kind, modes, c, checks)
-                            xnp[t] = nx
-                            e &= lm[t]
-                            evb[t] += e
-                            blk_ev += e
-                    else:
-                        for t in range(n):
-                            nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]),
-                                              scp[t] if has_self_plane else self_const, kind, modes, c, checks)
-                            xnp[t] = nx
-                            flagged += e
-                    for f in range(still_start[b], still_start[b + 1]):
-                        t = still_k[f] - k0
-                        xnp[t] = xp[t]
-                        if kind < 2:
-                            wnp[t] = wp[t]
-                        if shaped:
-                            es[1 - cur, 0, p, o + t] = es[cur, 0, p, o + t]
-                            es[1 - cur, 1, p, o + t] = es[cur, 1, p, o + t]
-                    if flagged:
-                        # rare: a quiet block has events; recount them per live cell from the same
-                        # inputs (the old words and the tap sums are still there)
-                        for t in range(n):
-                            e = _cell(ap[t], word(xp[t]), word(wp[t]), scp[t] if has_self_plane else self_const,
-                                      kind, modes, c, checks)[2] & lm[t]
-                            evb[t] += e
-                            blk_ev += e
-                ev_blk[b] = blk_ev
-            _fill_halo(xn, R2 - 2, P - 2, rrule, crule)
-            n_ev = 0
-            for b in range(nb):
-                n_ev += ev_blk[b]
-            ev_step[k] = n_ev
-            ev_total += n_ev
-            if trace_every > 0 and (k + 1) % trace_every == 0:        # as fixed.record_trace
-                row = (k + 1) // trace_every - 1
-                if row < trace_u.shape[0]:
-                    wt = wn if kind < 2 else ws[0]
-                    for p in range(L):
-                        for t in range(trace_k.size):
-                            trace_u[row, p, t] = np.int64(xn[p, trace_k[t]])
-                            trace_w[row, p, t] = np.int64(wt[p, trace_k[t]])
+            ev_total += ev_step[k]
         # first-order cells have no w: kept as given
         _unpack(xs[steps & 1], ws[steps & 1], state_x, state_w, R2 - 2, P - 2, ev_flat, ev_cell, kind < 2, narrow,
                 ev_total > 0)
@@ -724,15 +746,17 @@ class StencilModel:
         self._es = np.zeros((2, 2, L, (R + 2) * P) if self.dp.shaped else (2, 2, 1, 1), word)
         self._load_key: bytes | None = None
         self._load_cache: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+        self._warned_abandoned = False      # (a split call that ran on one thread: said once)
         shaped = self.dp.shaped                              # both fits always checked (_cell_shaped)
         self.layout = (has_self_plane, has_bias, shaped or acc_max > self.dp.a_hi, shaped or self._du_may_overflow())
         # (the one-thread and the split kernel; a kernel compiles or loads at its first call)
         self._runs = tuple(_kernel(self.dp.modes, (self.dp.ef, self.dp.dither), self.f64, self.layout, split,
                                    self.dp.narrow) for split in (False, True))
         # the kernel's argument groups that do not change between calls
-        self._geom = (self.shape, self.block, self.span[0], self.span[1], self.rrule, self.crule, *self.rows_run)
+        self._geom = (self.shape, self.block, self.span[0], self.span[1], self.rrule, self.crule, *self.rows_run,
+                      threads)
         self._consts = self._pack_consts()
-        self._bufs = (self._xs, self._ws, self._ev_flat, self._es)
+        self._bufs = (self._xs, self._ws, self._ev_flat, self._es, np.zeros(SYNC_WORDS, np.int64))
         # held loads (advance_held): gather buffers for every cell; ``advance`` passes empty ones
         n = prog.n_cells
         self._in_coef = np.ascontiguousarray(prog.input_coef, np.int64) if prog.kind == "second_order" \
@@ -945,11 +969,21 @@ class StencilModel:
         says, or (threads auto on a large net) the one ``choice`` picks, timed for it."""
         c = self.choice
         if c is None:
-            return self._runs[self.parallel](steps, *args)
-        k = c.pick()
-        t0 = time.perf_counter()
-        out = self._runs[k](steps, *args)
-        c.record(k, time.perf_counter() - t0, steps)
+            out = self._runs[self.parallel](steps, *args)
+        else:
+            k = c.pick()
+            t0 = time.perf_counter()
+            out = self._runs[k](steps, *args)
+            c.record(k, time.perf_counter() - t0, steps)
+        if out[0] == ABANDONED:
+            # the region had fewer threads than it was built for (numba.set_num_threads lowered,
+            # or a scheduler that ran two of its iterations on one thread): no step ran
+            if not self._warned_abandoned:
+                warnings.warn(f"stencil model: the split kernel's {self._geom[-1]} threads did not all start "
+                              "within about 0.1 s, so the call ran on one thread (same words); pass "
+                              "threads='one' (parallel=False) to skip the split kernel", RuntimeWarning, stacklevel=3)
+                self._warned_abandoned = True
+            out = self._runs[0](steps, *args)
         return out
 
     def _refuse(self, state: FixedState, bad_x: int, bad_w: int, bad_in: bool) -> None:

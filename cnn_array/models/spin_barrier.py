@@ -1,0 +1,140 @@
+"""A spinning barrier for the threads of one parallel region: many chip steps in one region.
+
+numba's ``prange`` makes each loop a parallel region of its own; a kernel that opens one region
+per chip step pays the region's start and end on every step, and on a virtual host the start can
+wake a thread whose vCPU has gone idle (docs/performance.md, "One parallel region per call").
+The persistent split kernel instead opens one region per call, ``for tid in prange(threads)``,
+and its threads meet between steps here: they spin on a shared counter (``pause`` between reads)
+and, after ``SPINS`` reads, give the core away (``sched_yield``) each read, so a thread waiting on
+a descheduled peer does not hold a core another process needs.
+
+A barrier among ``threads`` threads deadlocks if they do not all run at once (the scheduler
+could give two iterations of the region to one thread). ``rendezvous`` therefore lets them in
+only when all have arrived, and gives up after ``PATIENCE`` yields (about 0.1-1 s): the call then
+runs no step and reports it, and the model reruns it on one thread.
+
+``sync`` is an int64 array of ``SYNC_WORDS`` words, zeroed before the region: word 0 counts the
+arrivals at the rendezvous (-1: abandoned), word 8 the arrivals at the current barrier, word 16
+the barriers completed (each counter on a cache line of its own).
+"""
+from __future__ import annotations
+
+import platform
+
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+__all__ = ["PATIENCE", "SPINS", "SYNC_WORDS", "barrier", "rendezvous"]
+
+SYNC_WORDS = 24
+SPINS = 2000             # reads with ``pause`` before a waiting thread starts to yield (~10-50 us)
+PATIENCE = 200_000       # yields before the rendezvous is abandoned
+_ARRIVED, _COUNT, _GEN = 0, 8, 16
+# LLVM's spin-wait hint for this machine (none elsewhere: the loop then just re-reads)
+_HINT = {"x86_64": "llvm.x86.sse2.pause", "amd64": "llvm.x86.sse2.pause"}.get(platform.machine().lower(), "")
+
+
+def _element(context, builder, arrty, arr, idx):
+    """LLVM pointer to ``arr[idx]`` (1-D int64 array)."""
+    ary = context.make_array(arrty)(context, builder, arr)
+    return cgutils.get_item_pointer(context, builder, arrty, ary, [idx], wraparound=False)
+
+
+@intrinsic
+def _atomic_add(typingctx, arr, idx, val):
+    """Atomically add ``val`` to ``arr[idx]``; the old value (sequentially consistent)."""
+    def codegen(context, builder, sig, args):
+        ptr = _element(context, builder, sig.args[0], args[0], args[1])
+        return builder.atomic_rmw("add", ptr, args[2], "seq_cst")
+    return types.int64(arr, idx, types.int64), codegen
+
+
+@intrinsic
+def _atomic_load(typingctx, arr, idx):
+    """``arr[idx]`` read atomically (acquire): never hoisted out of a spin loop."""
+    def codegen(context, builder, sig, args):
+        ptr = _element(context, builder, sig.args[0], args[0], args[1])
+        return builder.load_atomic(ptr, "acquire", 8)
+    return types.int64(arr, idx), codegen
+
+
+@intrinsic
+def _atomic_cas(typingctx, arr, idx, expected, new):
+    """If ``arr[idx] == expected`` set it to ``new``; the old value either way (seq_cst)."""
+    def codegen(context, builder, sig, args):
+        ptr = _element(context, builder, sig.args[0], args[0], args[1])
+        pair = builder.cmpxchg(ptr, args[2], args[3], "seq_cst", "seq_cst")
+        return builder.extract_value(pair, 0)
+    return types.int64(arr, idx, types.int64, types.int64), codegen
+
+
+@intrinsic
+def _relax(typingctx):
+    """One ``pause`` (x86): a polite spin."""
+    def codegen(context, builder, sig, args):
+        if _HINT:
+            fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.VoidType(), []), _HINT)
+            builder.call(fn, [])
+        return context.get_dummy_value()
+    return types.none(), codegen
+
+
+@intrinsic
+def _yield(typingctx):
+    """``sched_yield()``: give the core to another runnable thread."""
+    def codegen(context, builder, sig, args):
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.IntType(32), []), "sched_yield")
+        builder.call(fn, [])
+        return context.get_dummy_value()
+    return types.none(), codegen
+
+
+@njit(cache=True)
+def _wait(spins: int) -> None:
+    """One read's pause: ``pause`` for the first ``SPINS`` reads, then a yield each."""
+    if spins < SPINS:
+        _relax()
+    else:
+        _yield()
+
+
+@njit(cache=True)
+def rendezvous(sync, threads):
+    """True once all ``threads`` threads of the region have arrived; False (for every thread) if
+    the rendezvous was abandoned because they did not all arrive within ``PATIENCE`` yields."""
+    while True:                                          # arrive, unless abandoned
+        c = _atomic_load(sync, _ARRIVED)
+        if c < 0:
+            return False
+        if _atomic_cas(sync, _ARRIVED, c, c + 1) == c:
+            break
+    spins = 0
+    while True:
+        c = _atomic_load(sync, _ARRIVED)
+        if c == threads:
+            return True
+        if c < 0:
+            return False
+        _wait(spins)
+        spins += 1
+        if spins > SPINS + PATIENCE and _atomic_cas(sync, _ARRIVED, c, -1) == c:
+            return False                                 # abandoned: later arrivals see -1
+
+
+@njit(cache=True)
+def barrier(sync, threads, gen):
+    """Wait until all ``threads`` threads have called this for barrier number ``gen`` (0, 1, ...);
+    returns ``gen + 1``. Writes before the barrier are seen by every thread after it."""
+    if threads == 1:
+        return gen + 1
+    if _atomic_add(sync, _COUNT, 1) == threads - 1:      # the last to arrive opens it
+        _atomic_add(sync, _COUNT, -threads)
+        _atomic_add(sync, _GEN, 1)
+        return gen + 1
+    spins = 0
+    while _atomic_load(sync, _GEN) == gen:
+        _wait(spins)
+        spins += 1
+    return gen + 1

@@ -1,0 +1,89 @@
+"""The split kernel's spinning barrier (``cnn_array.models.spin_barrier``) and its fallback.
+
+A ring update whose every step reads a neighbour's word from the step before is wrong at once if
+one thread runs ahead of the barrier; a region with more iterations than threads must abandon its
+rendezvous (not deadlock), and a stencil model whose split kernel is given fewer threads than it
+was built for must still return the one-thread kernel's words, with a warning.
+"""
+from __future__ import annotations
+
+import time
+
+import numba
+import numpy as np
+import pytest
+from numba import njit, prange
+
+from cnn_array.models.spin_barrier import SYNC_WORDS, barrier, rendezvous
+from cnn_array.models.stencil import StencilModel
+from tests.randprog import random_state
+from tests.test_stencil import _large
+
+
+@njit(parallel=True, cache=True)
+def _ring(sync, a, steps, threads):
+    """a[next] = a + roll(a, -1), ``steps`` times, rows split over ``threads`` threads."""
+    n = a.shape[1]
+    entered = np.zeros(threads, np.int64)
+    for tid in prange(threads):
+        go = rendezvous(sync, threads)
+        entered[tid] = go
+        gen = 0
+        for k in range(steps if go else 0):
+            cur = k & 1
+            for i in range(tid * n // threads, (tid + 1) * n // threads):
+                a[1 - cur, i] = a[cur, i] + a[cur, (i + 1) % n]
+            gen = barrier(sync, threads, gen)
+    return entered.sum()
+
+
+def _ring_numpy(a: np.ndarray, steps: int) -> np.ndarray:
+    for k in range(steps):
+        cur = k & 1
+        a[1 - cur] = a[cur] + np.roll(a[cur], -1)
+    return a[steps & 1]
+
+
+@pytest.mark.parametrize("n", [2, 61, 1000])
+def test_ring_steps_in_lockstep_equal_numpy(n):
+    threads = numba.get_num_threads()
+    a = np.zeros((2, n), np.int64)
+    a[0] = np.random.default_rng(n).integers(-5, 5, n)
+    want = _ring_numpy(a.copy(), 500)
+    for _ in range(3):                                   # the counters are reused after zeroing
+        b = a.copy()
+        assert _ring(np.zeros(SYNC_WORDS, np.int64), b, 500, threads) == threads
+        assert np.array_equal(b[500 & 1], want)
+
+
+def test_more_iterations_than_threads_abandon_instead_of_deadlocking():
+    threads = numba.get_num_threads()
+    sync = np.zeros(SYNC_WORDS, np.int64)
+    a = np.ones((2, 8), np.int64)
+    t0 = time.perf_counter()
+    assert _ring(sync, a, 10, threads + 1) == 0          # no iteration ran a step
+    assert time.perf_counter() - t0 < 30 and sync[0] == -1
+    assert np.array_equal(a, np.ones((2, 8), np.int64))
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="one numba thread: no split kernel")
+def test_split_kernel_with_fewer_threads_than_built_falls_back_with_the_same_words():
+    prog = _large()
+    split, one = StencilModel(prog, parallel=True), StencilModel(prog, parallel=False)
+    x0, w0 = random_state(np.random.default_rng(7), prog)
+    a, b = split.initial(x0, w0), one.initial(x0, w0)
+    split.advance(a, 2)
+    one.advance(b, 2)
+    old = numba.get_num_threads()
+    numba.set_num_threads(1)                             # the region now has one thread for two
+    try:
+        with pytest.warns(RuntimeWarning, match="did not all start.*same words"):
+            split.advance(a, 5)
+        split.advance(a, 5)                              # said once
+    finally:
+        numba.set_num_threads(old)
+    one.advance(b, 10)
+    split.advance(a, 3)                                  # and the split kernel runs again
+    one.advance(b, 3)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.w, b.w)
+    assert np.array_equal(a.events_per_cell, b.events_per_cell) and a.steps == b.steps
