@@ -97,6 +97,27 @@ def test_long_calls_are_probed_every_probe_s_seconds():
     assert c.current == ONE and ran[-10:].count(ONE) >= 9            # (one probe per period)
 
 
+def test_a_collapse_of_the_running_kernel_switches_within_a_few_calls():
+    # the split kernel at 0.6 x one thread, then 2 x (another process took a core)
+    c = KernelChoice(every=256)
+    _drive(c, [(1.0e-4, 0.6e-4)] * 300)
+    assert c.current == SPLIT
+    ran = _drive(c, [(1.0e-4, 2.0e-4)] * 12)
+    # five slow calls move the median (of nine), then a warm-up, a win and a confirming win
+    assert c.current == ONE and ran.count(SPLIT) <= 6 and ran[-4:] == [ONE] * 4, ran
+
+
+def test_a_heavy_tail_does_not_make_it_flip():
+    # the split kernel usually 0.6 x one thread, with one call in 30 at 3 x (its tail at 100 x 100
+    # on the 2-vCPU host: p99 about 1.5 x p50, the worst ticks 3-7 x): split keeps running
+    import random
+    rnd = random.Random(3)
+    c = KernelChoice(every=256)
+    times = [(1.0e-4, (1.8e-4 if rnd.random() < 1 / 30 else 0.6e-4)) for _ in range(20_000)]
+    ran = _drive(c, times)
+    assert c.current == SPLIT and c.switches <= 4 and ran.count(ONE) < 0.03 * len(ran), (c.switches, ran.count(ONE))
+
+
 @pytest.mark.parametrize("kw", [{"every": 0}, {"window": 0}, {"explore": 0}, {"margin": 0.0}, {"margin": 1.5},
                                 {"probe_s": 0.0}])
 def test_rejects_a_policy_that_could_not_choose(kw):

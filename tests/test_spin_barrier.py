@@ -21,9 +21,12 @@ from tests.test_stencil import _large
 
 
 @njit(parallel=True, cache=True)
-def _ring(sync, a, steps, threads):
-    """a[next] = a + roll(a, -1), ``steps`` times, rows split over ``threads`` threads."""
+def _ring(sync, a, steps, threads, lag=0):
+    """a[next] = a + roll(a, -1), ``steps`` times, rows split over ``threads`` threads; thread 0
+    first spends ``lag`` dependent multiply-adds each step (the others then wait past their spins
+    and sleep on the futex)."""
     n = a.shape[1]
+    junk = np.zeros(threads)
     entered = np.zeros(threads, np.int64)
     for tid in prange(threads):
         go = rendezvous(sync, threads)
@@ -31,6 +34,11 @@ def _ring(sync, a, steps, threads):
         gen = 0
         for k in range(steps if go else 0):
             cur = k & 1
+            if tid == 0:
+                z = 1.0
+                for _ in range(lag):
+                    z = z * 0.999999 + 1e-9
+                junk[tid] += z
             for i in range(tid * n // threads, (tid + 1) * n // threads):
                 a[1 - cur, i] = a[cur, i] + a[cur, (i + 1) % n]
             gen = barrier(sync, threads, gen)
@@ -54,6 +62,17 @@ def test_ring_steps_in_lockstep_equal_numpy(n):
         b = a.copy()
         assert _ring(np.zeros(SYNC_WORDS, np.int64), b, 500, threads) == threads
         assert np.array_equal(b[500 & 1], want)
+
+
+def test_waiters_that_sleep_on_the_futex_are_woken_every_step():
+    # thread 0 lags ~0.3 ms a step: the other threads spin out and sleep each step
+    threads = numba.get_num_threads()
+    a = np.zeros((2, 64), np.int64)
+    a[0] = np.arange(64) % 5
+    want = _ring_numpy(a.copy(), 200)
+    t0 = time.perf_counter()
+    assert _ring(np.zeros(SYNC_WORDS, np.int64), a, 200, threads, 300_000) == threads
+    assert np.array_equal(a[200 & 1], want) and time.perf_counter() - t0 < 60
 
 
 def test_more_iterations_than_threads_abandon_instead_of_deadlocking():

@@ -18,11 +18,20 @@ The policy (``KernelChoice``):
   kernel; then the faster by median runs.
 - **probe**: after ``every`` calls or ``probe_s`` seconds on the running kernel, whichever comes
   first, the other kernel runs: a warm-up call and a timed one. If the timed call took less than
-  ``margin`` x the running kernel's median (of its last ``window`` calls), the next call probes
-  again, and a second win switches. A probe costs two calls on the slower kernel in ``every``
+  ``margin`` x the running kernel's median (of its last ``window`` = 9 calls), the next call probes
+  again, and a second win switches (the new kernel's median then restarts from those two calls: its
+  older times are from another phase). A probe costs two calls on the slower kernel in ``every``
   (0.8 % of the calls at the default 256: below a p99), and a phase change is followed within
   about ``every`` calls; calls of many steps (a 100-step array run: about 10 ms) are probed every
   ``probe_s`` (0.5 s) instead, since the host's phases last seconds.
+- **collapse**: when the running kernel's median grows past ``1 / margin`` x the other's, the
+  next call probes at once. A collapse (another process taking a core from the split kernel,
+  which then runs about half as fast) then costs about eight calls (five move the median), not a
+  probe period. The test is on the median of nine, not on one call: the split kernel's tail is
+  heavy, and a rule that probed after any slow call fired every few ticks at 100 x 100 and ran
+  10-25 % behind the faster kernel. A probe that loses books its time into the other kernel's
+  median, so a stale median stops triggering.
+
 Calls of zero steps are not timed. The choice changes timing only, never a word.
 """
 from __future__ import annotations
@@ -48,7 +57,7 @@ class KernelChoice:
     before the first choice.
     """
 
-    def __init__(self, every: int = 256, window: int = 5, margin: float = 0.9, explore: int = 3,
+    def __init__(self, every: int = 256, window: int = 9, margin: float = 0.9, explore: int = 3,
                  probe_s: float = 0.5) -> None:
         if every < 1 or window < 1 or explore < 1 or not 0.0 < margin <= 1.0 or not probe_s > 0.0:
             raise ValueError(f"KernelChoice: need every, window, explore >= 1, 0 < margin <= 1 and probe_s > 0, "
@@ -100,6 +109,8 @@ class KernelChoice:
         if k == self._cur:
             self._since += 1
             self._since_s += seconds
+            if self.median_s(k) * self.margin > self.median_s(1 - k):
+                self._since = self.every                 # collapse: probe the other kernel now
             return
         self.probes += 1
         self._since, self._since_s = 0, 0.0
@@ -107,6 +118,9 @@ class KernelChoice:
         if won and self._confirm:
             self._cur, self._confirm = k, False
             self.switches += 1
+            fresh = list(self._t[k])[-2:]                # its times from before the phase change go
+            self._t[k].clear()
+            self._t[k].extend(fresh)
         else:
             self._confirm = won
 

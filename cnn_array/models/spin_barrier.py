@@ -5,8 +5,11 @@ per chip step pays the region's start and end on every step, and on a virtual ho
 wake a thread whose vCPU has gone idle (docs/performance.md, "One parallel region per call").
 The persistent split kernel instead opens one region per call, ``for tid in prange(threads)``,
 and its threads meet between steps here: they spin on a shared counter (``pause`` between reads)
-and, after ``SPINS`` reads, give the core away (``sched_yield``) each read, so a thread waiting on
-a descheduled peer does not hold a core another process needs.
+and, after ``SPINS`` reads, sleep on it (a Linux futex, as libgomp's own barrier does), so a thread
+waiting on a descheduled peer does not hold a core another process needs. Sleeping rather than
+yielding matters there: the scheduler lets a woken thread preempt a CPU-bound neighbour at once,
+while a thread that yields waits out the neighbour's time slice (measured: the 128 x 128 x 3 step
+beside a CPU-bound process 2.7x its quiet time with yields, docs/performance.md).
 
 A barrier among ``threads`` threads deadlocks if they do not all run at once (the scheduler
 could give two iterations of the region to one thread). ``rendezvous`` therefore lets them in
@@ -15,7 +18,8 @@ runs no step and reports it, and the model reruns it on one thread.
 
 ``sync`` is an int64 array of ``SYNC_WORDS`` words, zeroed before the region: word 0 counts the
 arrivals at the rendezvous (-1: abandoned), word 8 the arrivals at the current barrier, word 16
-the barriers completed (each counter on a cache line of its own).
+the barriers completed (its low 32 bits are the futex word), word 20 the threads asleep on it
+(each group on a cache line of its own).
 """
 from __future__ import annotations
 
@@ -29,9 +33,12 @@ from numba.extending import intrinsic
 __all__ = ["PATIENCE", "SPINS", "SYNC_WORDS", "barrier", "rendezvous"]
 
 SYNC_WORDS = 24
-SPINS = 2000             # reads with ``pause`` before a waiting thread starts to yield (~10-50 us)
+SPINS = 2000             # reads with ``pause`` before a waiting thread sleeps (~10-50 us)
 PATIENCE = 200_000       # yields before the rendezvous is abandoned
-_ARRIVED, _COUNT, _GEN = 0, 8, 16
+_ARRIVED, _COUNT, _GEN, _SLEEPERS = 0, 8, 16, 20
+# Linux x86-64: the futex system call, private wait and wake (the futex word: 32 bits, little endian)
+_SYS_FUTEX, _FUTEX_WAIT, _FUTEX_WAKE = 202, 128, 129
+_FUTEX = platform.system() == "Linux" and platform.machine().lower() in ("x86_64", "amd64")
 # LLVM's spin-wait hint for this machine (none elsewhere: the loop then just re-reads)
 _HINT = {"x86_64": "llvm.x86.sse2.pause", "amd64": "llvm.x86.sse2.pause"}.get(platform.machine().lower(), "")
 
@@ -91,6 +98,18 @@ def _yield(typingctx):
     return types.none(), codegen
 
 
+@intrinsic
+def _futex(typingctx, arr, idx, op, val):
+    """``syscall(SYS_futex, &arr[idx], op, val, NULL)`` on the low 32 bits of ``arr[idx]``."""
+    def codegen(context, builder, sig, args):
+        ptr = _element(context, builder, sig.args[0], args[0], args[1])
+        i64 = ir.IntType(64)
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(i64, [i64], var_arg=True), "syscall")
+        return builder.call(fn, [ir.Constant(i64, _SYS_FUTEX), builder.ptrtoint(ptr, i64), args[2], args[3],
+                                 ir.Constant(i64, 0)])
+    return types.int64(arr, idx, types.int64, types.int64), codegen
+
+
 @njit(cache=True)
 def _wait(spins: int) -> None:
     """One read's pause: ``pause`` for the first ``SPINS`` reads, then a yield each."""
@@ -132,9 +151,17 @@ def barrier(sync, threads, gen):
     if _atomic_add(sync, _COUNT, 1) == threads - 1:      # the last to arrive opens it
         _atomic_add(sync, _COUNT, -threads)
         _atomic_add(sync, _GEN, 1)
+        if _FUTEX and _atomic_load(sync, _SLEEPERS) > 0:
+            _futex(sync, _GEN, _FUTEX_WAKE, threads)
         return gen + 1
     spins = 0
     while _atomic_load(sync, _GEN) == gen:
-        _wait(spins)
+        if spins < SPINS or not _FUTEX:
+            _wait(spins)
+        else:                                            # sleep until the last to arrive wakes us
+            _atomic_add(sync, _SLEEPERS, 1)
+            if _atomic_load(sync, _GEN) == gen:          # (the kernel re-checks the word itself)
+                _futex(sync, _GEN, _FUTEX_WAIT, gen & 0xFFFFFFFF)
+            _atomic_add(sync, _SLEEPERS, -1)
         spins += 1
     return gen + 1
