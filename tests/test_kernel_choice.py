@@ -21,14 +21,16 @@ def _drive(c: KernelChoice, times: list[tuple[float, float]], steps: int = 10) -
     return ran
 
 
-def test_explores_split_first_then_alternates_and_picks_the_faster():
-    c = KernelChoice(explore=3)
-    ran = _drive(c, [(1.0e-4, 0.6e-4)] * 8)
-    # a change of kernel is untimed (it may compile, or wake a sleeping thread), then three timed calls each
-    assert ran == [SPLIT] * 4 + [ONE] * 4 and not c.exploring and c.current == SPLIT
-    c = KernelChoice(explore=3)
-    _drive(c, [(1.0e-4, 2.0e-4)] * 8)
-    assert c.current == ONE and c.switches == 0
+@pytest.mark.parametrize("one_faster", [False, True])
+def test_starts_on_split_and_probes_one_thread_after_a_period(one_faster):
+    c = KernelChoice(every=16)
+    t = (0.5e-4, 1.0e-4) if one_faster else (1.0e-4, 0.6e-4)
+    ran = _drive(c, [t] * 40)
+    # a short run is all split; after a warm-up and 16 timed calls one thread is probed (a warm-up
+    # and a timed call), and switched to on a confirming win
+    assert ran[:17] == [SPLIT] * 17 and ran[17:19] == [ONE, ONE]
+    assert c.current == (ONE if one_faster else SPLIT) and c.switches == int(one_faster)
+    assert ran[19] == (ONE if one_faster else SPLIT)
 
 
 def _book(c: KernelChoice, want: int, per_step: float) -> None:
@@ -40,9 +42,7 @@ def _book(c: KernelChoice, want: int, per_step: float) -> None:
 
 @pytest.mark.parametrize("confirm_wins", [False, True])
 def test_one_probe_win_does_not_switch_two_do(confirm_wins):
-    c = KernelChoice(every=2, explore=1)
-    _drive(c, [(1.0e-4, 0.5e-4)] * 4)                    # explore: split, then one thread
-    assert c.current == SPLIT and not c.exploring
+    c = KernelChoice(every=2)
     for _ in range(3):                                   # a warm-up and two timed calls (every = 2)
         _book(c, SPLIT, 0.5e-4)
     _book(c, ONE, 9.9)                                   # the probe's warm-up: not timed
@@ -78,10 +78,10 @@ def test_probe_share_is_one_call_in_every_and_zero_step_calls_are_not_timed():
     assert c.current == SPLIT and c.switches == 0
     # a period: a warm-up and 100 timed calls on the split kernel, a warm-up and a timed probe
     assert abs(c.probes - 10_000 / 103) <= 2
-    before = (list(c._timed), c.probes, c._last)
+    before = (len(c._t[ONE]), len(c._t[SPLIT]), c.probes, c._last, c._since)
     for _ in range(5):
         c.record(c.pick(), 1.0, 0)
-    assert (list(c._timed), c.probes, c._last) == before
+    assert (len(c._t[ONE]), len(c._t[SPLIT]), c.probes, c._last, c._since) == before
     s = c.summary()
     assert s["kernel"] == "split" and s["split_s_per_step"] == pytest.approx(0.5e-4)
 
@@ -94,7 +94,7 @@ def test_long_calls_are_probed_every_probe_s_seconds():
     # a period: a warm-up and 9 timed calls on the split kernel, a warm-up and a timed probe
     assert c.current == SPLIT and abs(c.probes - 1092 / 12) <= 2, c.probes
     ran = _drive(c, [(0.6e-2, 1.2e-2)] * 30)
-    assert c.current == ONE and ran[-10:].count(ONE) >= 9            # (one probe per period)
+    assert c.current == ONE and ran[-10:].count(ONE) >= 8            # (a probe: two calls a period)
 
 
 def test_a_collapse_of_the_running_kernel_switches_within_a_few_calls():
@@ -118,7 +118,7 @@ def test_a_heavy_tail_does_not_make_it_flip():
     assert c.current == SPLIT and c.switches <= 4 and ran.count(ONE) < 0.03 * len(ran), (c.switches, ran.count(ONE))
 
 
-@pytest.mark.parametrize("kw", [{"every": 0}, {"window": 0}, {"explore": 0}, {"margin": 0.0}, {"margin": 1.5},
+@pytest.mark.parametrize("kw", [{"every": 0}, {"window": 0}, {"margin": 0.0}, {"margin": 1.5},
                                 {"probe_s": 0.0}])
 def test_rejects_a_policy_that_could_not_choose(kw):
     with pytest.raises(ValueError, match="KernelChoice: need"):

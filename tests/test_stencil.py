@@ -274,6 +274,29 @@ def test_large_net_runs_the_parallel_kernel():
     assert not np.array_equal(a.x, x0)
 
 
+def test_threads_auto_loads_the_one_thread_kernel_at_its_first_call_then_runs_split():
+    # a real-time loop must not load a kernel mid-run: the first call also runs the one-thread
+    # kernel for zero steps (same words, nothing booked), then the split kernel runs
+    prog = _large()
+    m, ref = StencilModel(prog), StencilModel(prog, parallel=False)
+    calls = []
+
+    def logged(i: int, run):
+        def call(steps, *args):
+            calls.append((i, steps))
+            return run(steps, *args)
+        return call
+    m._runs = tuple(logged(i, r) for i, r in enumerate(m._runs))
+    x0, w0 = random_state(np.random.default_rng(5), prog)
+    a, b = m.initial(x0, w0), ref.initial(x0, w0)
+    for _ in range(3):
+        m.advance(a, 2, np.array([7]), np.full((2, 1, 3), 900))
+        ref.advance(b, 2, np.array([7]), np.full((2, 1, 3), 900))
+    assert calls == [(0, 0), (1, 2), (1, 2), (1, 2)]
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.w, b.w) and a.events_per_step == b.events_per_step
+    assert np.array_equal(a.events_per_cell, b.events_per_cell)
+
+
 def _rows_apart(n: int, rows: int, itemsize: int) -> bool:
     gaps = [(k * n * itemsize) % stencil.ALIAS_BYTES for k in range(1, rows)]
     return all(stencil.ALIAS_MARGIN <= g <= stencil.ALIAS_BYTES - stencil.ALIAS_MARGIN for g in gaps)
@@ -328,7 +351,7 @@ def test_threads_auto_switching_kernels_call_by_call_keeps_the_words():
     from cnn_array.models.kernel_choice import KernelChoice
     prog = _large()
     auto, one = StencilModel(prog), StencilModel(prog, parallel=False)
-    auto.choice = KernelChoice(every=1, explore=1, margin=1.0)
+    auto.choice = KernelChoice(every=1, margin=1.0)
     ran, book = [], auto.choice.record
     auto.choice.record = lambda k, sec, n: (ran.append(k), book(k, sec, n))
     rng = np.random.default_rng(19)
@@ -340,7 +363,7 @@ def test_threads_auto_switching_kernels_call_by_call_keeps_the_words():
         auto.advance(a, 3, cells, words)
         one.advance(b, 3, cells, words)
     changes = sum(p != q for p, q in zip(ran, ran[1:]))
-    assert ran.count(0) >= 3 and ran.count(1) >= 3 and changes >= 3 and auto.choice.probes >= 1, ran
+    assert ran.count(0) >= 3 and ran.count(1) >= 3 and changes >= 2 and auto.choice.probes >= 1, ran
     assert np.array_equal(a.x, b.x) and np.array_equal(a.w, b.w) and not np.array_equal(a.x, x0)
     assert np.array_equal(a.events_per_cell, b.events_per_cell) and a.events_per_step == b.events_per_step
 

@@ -14,8 +14,9 @@ The policy (``KernelChoice``):
   thread wakes a worker whose vCPU has gone idle: measured on that host, such calls ran 1.2-1.5x
   the split kernel's running time, and timing them made the choice keep one thread in phases
   where the split kernel was faster.
-- **explore**: the split kernel runs until it has ``explore`` timed calls, then the one-thread
-  kernel; then the faster by median runs.
+- **start**: the split kernel runs first (the faster on a quiet machine, and the only one before
+  this choice existed), so a short run (an image template of a few calls) never pays for the
+  choice; there is no exploring phase.
 - **probe**: after ``every`` calls or ``probe_s`` seconds on the running kernel, whichever comes
   first, the other kernel runs: a warm-up call and a timed one. If the timed call took less than
   ``margin`` x the running kernel's median (of its last ``window`` = 9 calls), the next call probes
@@ -52,41 +53,31 @@ class KernelChoice:
     steps)`` books that call's wall time. ``every``: calls between two probes of the other kernel;
     ``probe_s``: seconds (wall, booked calls) on the running kernel after which the next call probes
     even if ``every`` calls have not run; ``window``: calls per kernel in its running median;
-    ``margin``: a probe must take less than this
-    fraction of the running kernel's median to count as a win; ``explore``: timed calls per kernel
-    before the first choice.
+    ``margin``: a probe must take less than this fraction of the running kernel's median to count
+    as a win.
     """
 
-    def __init__(self, every: int = 256, window: int = 9, margin: float = 0.9, explore: int = 3,
-                 probe_s: float = 0.5) -> None:
-        if every < 1 or window < 1 or explore < 1 or not 0.0 < margin <= 1.0 or not probe_s > 0.0:
-            raise ValueError(f"KernelChoice: need every, window, explore >= 1, 0 < margin <= 1 and probe_s > 0, "
-                             f"got every={every}, window={window}, explore={explore}, margin={margin}, "
-                             f"probe_s={probe_s}")
-        self.every, self.margin, self.explore, self.probe_s = int(every), float(margin), int(explore), float(probe_s)
+    def __init__(self, every: int = 256, window: int = 9, margin: float = 0.9, probe_s: float = 0.5) -> None:
+        if every < 1 or window < 1 or not 0.0 < margin <= 1.0 or not probe_s > 0.0:
+            raise ValueError(f"KernelChoice: need every, window >= 1, 0 < margin <= 1 and probe_s > 0, got "
+                             f"every={every}, window={window}, margin={margin}, probe_s={probe_s}")
+        self.every, self.margin, self.probe_s = int(every), float(margin), float(probe_s)
         self._t: tuple[deque, deque] = (deque(maxlen=window), deque(maxlen=window))
         self._last = -1                  # the kernel of the last booked call
-        self._timed = [0, 0]             # calls timed per kernel
         self._cur = SPLIT
         self._since = 0                  # calls on the running kernel since the last probe
         self._since_s = 0.0              # their seconds
         self._confirm = False            # the last probe won: probe again
-        self.switches = 0                # changes of the running kernel after exploring
-        self.probes = 0                  # timed probe calls after exploring
-
-    @property
-    def exploring(self) -> bool:
-        return min(self._timed) < self.explore
+        self.switches = 0                # changes of the running kernel
+        self.probes = 0                  # timed probe calls
 
     @property
     def current(self) -> int:
-        """The kernel that runs between probes (``SPLIT`` until exploring ends)."""
+        """The kernel that runs between probes (``SPLIT`` at first)."""
         return self._cur
 
     def pick(self) -> int:
         """The kernel for the next call."""
-        if self.exploring:
-            return SPLIT if self._timed[SPLIT] < self.explore else ONE
         if self._confirm or self._since >= self.every or self._since_s >= self.probe_s:
             return 1 - self._cur
         return self._cur
@@ -95,17 +86,11 @@ class KernelChoice:
         """Book a call of ``steps`` steps that ran kernel ``k`` in ``seconds`` s (wall)."""
         if steps <= 0:
             return
-        was_exploring = self.exploring
         if k != self._last:              # warm-up: a change of kernel is not timed
             self._last = k
             return
         per = seconds / steps
         self._t[k].append(per)
-        self._timed[k] += 1
-        if was_exploring:
-            if not self.exploring:
-                self._cur = min((ONE, SPLIT), key=self.median_s)
-            return
         if k == self._cur:
             self._since += 1
             self._since_s += seconds
