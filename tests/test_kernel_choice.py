@@ -23,7 +23,7 @@ def _drive(c: KernelChoice, times: list[tuple[float, float]], steps: int = 10) -
 
 @pytest.mark.parametrize("one_faster", [False, True])
 def test_starts_on_split_and_probes_one_thread_after_a_period(one_faster):
-    c = KernelChoice(every=16)
+    c = KernelChoice(every=256, first=16)
     t = (0.5e-4, 1.0e-4) if one_faster else (1.0e-4, 0.6e-4)
     ran = _drive(c, [t] * 40)
     # a short run is all split; after a warm-up and 16 timed calls one thread is probed (a warm-up
@@ -42,7 +42,7 @@ def _book(c: KernelChoice, want: int, per_step: float) -> None:
 
 @pytest.mark.parametrize("confirm_wins", [False, True])
 def test_one_probe_win_does_not_switch_two_do(confirm_wins):
-    c = KernelChoice(every=2)
+    c = KernelChoice(every=2, first=2)
     for _ in range(3):                                   # a warm-up and two timed calls (every = 2)
         _book(c, SPLIT, 0.5e-4)
     _book(c, ONE, 9.9)                                   # the probe's warm-up: not timed
@@ -118,7 +118,7 @@ def test_a_heavy_tail_does_not_make_it_flip():
     assert c.current == SPLIT and c.switches <= 4 and ran.count(ONE) < 0.03 * len(ran), (c.switches, ran.count(ONE))
 
 
-@pytest.mark.parametrize("kw", [{"every": 0}, {"window": 0}, {"margin": 0.0}, {"margin": 1.5},
+@pytest.mark.parametrize("kw", [{"every": 0}, {"window": 0}, {"first": 0}, {"margin": 0.0}, {"margin": 1.5},
                                 {"probe_s": 0.0}])
 def test_rejects_a_policy_that_could_not_choose(kw):
     with pytest.raises(ValueError, match="KernelChoice: need"):

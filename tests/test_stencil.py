@@ -274,9 +274,9 @@ def test_large_net_runs_the_parallel_kernel():
     assert not np.array_equal(a.x, x0)
 
 
-def test_threads_auto_loads_the_one_thread_kernel_at_its_first_call_then_runs_split():
-    # a real-time loop must not load a kernel mid-run: the first call also runs the one-thread
-    # kernel for zero steps (same words, nothing booked), then the split kernel runs
+def test_threads_auto_loads_the_one_thread_kernel_at_the_second_call_and_runs_split():
+    # a real-time loop must not load a kernel mid-run: the second call also runs the one-thread
+    # kernel for zero steps (same words, nothing booked); the split kernel runs the steps
     prog = _large()
     m, ref = StencilModel(prog), StencilModel(prog, parallel=False)
     calls = []
@@ -292,7 +292,7 @@ def test_threads_auto_loads_the_one_thread_kernel_at_its_first_call_then_runs_sp
     for _ in range(3):
         m.advance(a, 2, np.array([7]), np.full((2, 1, 3), 900))
         ref.advance(b, 2, np.array([7]), np.full((2, 1, 3), 900))
-    assert calls == [(0, 0), (1, 2), (1, 2), (1, 2)]
+    assert calls == [(1, 2), (0, 0), (1, 2), (1, 2)]
     assert np.array_equal(a.x, b.x) and np.array_equal(a.w, b.w) and a.events_per_step == b.events_per_step
     assert np.array_equal(a.events_per_cell, b.events_per_cell)
 
@@ -351,7 +351,7 @@ def test_threads_auto_switching_kernels_call_by_call_keeps_the_words():
     from cnn_array.models.kernel_choice import KernelChoice
     prog = _large()
     auto, one = StencilModel(prog), StencilModel(prog, parallel=False)
-    auto.choice = KernelChoice(every=1, margin=1.0)
+    auto.choice = KernelChoice(every=1, first=1, margin=1.0)
     ran, book = [], auto.choice.record
     auto.choice.record = lambda k, sec, n: (ran.append(k), book(k, sec, n))
     rng = np.random.default_rng(19)

@@ -17,7 +17,8 @@ The policy (``KernelChoice``):
 - **start**: the split kernel runs first (the faster on a quiet machine, and the only one before
   this choice existed), so a short run (an image template of a few calls) never pays for the
   choice; there is no exploring phase.
-- **probe**: after ``every`` calls or ``probe_s`` seconds on the running kernel, whichever comes
+- **probe**: after ``every`` calls (``first`` = 16 before the first probe, so that the other
+  kernel's time is known early) or ``probe_s`` seconds on the running kernel, whichever comes
   first, the other kernel runs: a warm-up call and a timed one. If the timed call took less than
   ``margin`` x the running kernel's median (of its last ``window`` = 9 calls), the next call probes
   again, and a second win switches (the new kernel's median then restarts from those two calls: its
@@ -54,14 +55,15 @@ class KernelChoice:
     ``probe_s``: seconds (wall, booked calls) on the running kernel after which the next call probes
     even if ``every`` calls have not run; ``window``: calls per kernel in its running median;
     ``margin``: a probe must take less than this fraction of the running kernel's median to count
-    as a win.
+    as a win; ``first``: calls before the first probe.
     """
 
-    def __init__(self, every: int = 256, window: int = 9, margin: float = 0.9, probe_s: float = 0.5) -> None:
-        if every < 1 or window < 1 or not 0.0 < margin <= 1.0 or not probe_s > 0.0:
-            raise ValueError(f"KernelChoice: need every, window >= 1, 0 < margin <= 1 and probe_s > 0, got "
-                             f"every={every}, window={window}, margin={margin}, probe_s={probe_s}")
-        self.every, self.margin, self.probe_s = int(every), float(margin), float(probe_s)
+    def __init__(self, every: int = 256, window: int = 9, margin: float = 0.9, probe_s: float = 0.5,
+                 first: int = 16) -> None:
+        if every < 1 or window < 1 or first < 1 or not 0.0 < margin <= 1.0 or not probe_s > 0.0:
+            raise ValueError(f"KernelChoice: need every, window, first >= 1, 0 < margin <= 1 and probe_s > 0, got "
+                             f"every={every}, window={window}, first={first}, margin={margin}, probe_s={probe_s}")
+        self.every, self.margin, self.probe_s, self.first = int(every), float(margin), float(probe_s), int(first)
         self._t: tuple[deque, deque] = (deque(maxlen=window), deque(maxlen=window))
         self._last = -1                  # the kernel of the last booked call
         self._cur = SPLIT
@@ -78,7 +80,8 @@ class KernelChoice:
 
     def pick(self) -> int:
         """The kernel for the next call."""
-        if self._confirm or self._since >= self.every or self._since_s >= self.probe_s:
+        if self._confirm or self._since >= (self.every if self.probes else self.first) or \
+                self._since_s >= self.probe_s:
             return 1 - self._cur
         return self._cur
 

@@ -747,7 +747,7 @@ class StencilModel:
         self._load_key: bytes | None = None
         self._load_cache: tuple[np.ndarray, np.ndarray] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         self._warned_abandoned = False      # (a split call that ran on one thread: said once)
-        self._both_loaded = False           # (threads auto: the one-thread kernel loaded)
+        self._calls = 0                     # (threads auto: calls so far)
         shaped = self.dp.shaped                              # both fits always checked (_cell_shaped)
         self.layout = (has_self_plane, has_bias, shaped or acc_max > self.dp.a_hi, shaped or self._du_may_overflow())
         # (the one-thread and the split kernel; a kernel compiles or loads at its first call)
@@ -972,12 +972,12 @@ class StencilModel:
         if c is None:
             out = self._runs[self.parallel](steps, *args)
         else:
-            if not self._both_loaded:
-                # a zero-step call loads (or compiles) the one-thread kernel now, with the split
-                # kernel's first call, not in the middle of a run at its first probe (a real-time
-                # loop would miss ticks); it packs and unpacks the same words and books nothing
+            self._calls += 1
+            if self._calls == 2:
+                # a zero-step call loads (or compiles) the one-thread kernel at the second call (a
+                # run of one call never needs it), not in the middle of a run at its first probe (a
+                # real-time loop would miss ticks); it packs and unpacks the same words, books nothing
                 self._runs[0](0, *args)
-                self._both_loaded = True
             k = c.pick()
             t0 = time.perf_counter()
             out = self._runs[k](steps, *args)
