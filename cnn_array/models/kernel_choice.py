@@ -23,9 +23,10 @@ The policy (``KernelChoice``):
   ``margin`` x the running kernel's median (of its last ``window`` = 9 calls), the next call probes
   again, and a second win switches (the new kernel's median then restarts from those two calls: its
   older times are from another phase). A probe costs two calls on the slower kernel in ``every``
-  (0.8 % of the calls at the default 256: below a p99), and a phase change is followed within
-  about ``every`` calls; calls of many steps (a 100-step array run: about 10 ms) are probed every
-  ``probe_s`` (0.5 s) instead, since the host's phases last seconds.
+  (0.2 % of the calls at the default 1024: well below a p99, which at 256 it was not: the 100 x 100
+  tick's p99 then landed on the probes' one-thread ticks), and a phase change in which the other
+  kernel becomes faster is followed within about ``every`` calls; calls of many steps (a 100-step
+  array run: about 10 ms) are probed every ``probe_s`` (2 s) instead.
 - **collapse**: when the running kernel's median grows past ``1 / margin`` x the other's, the
   next call probes at once. A collapse (another process taking a core from the split kernel,
   which then runs about half as fast) then costs about eight calls (five move the median), not a
@@ -58,7 +59,7 @@ class KernelChoice:
     as a win; ``first``: calls before the first probe.
     """
 
-    def __init__(self, every: int = 256, window: int = 9, margin: float = 0.9, probe_s: float = 0.5,
+    def __init__(self, every: int = 1024, window: int = 9, margin: float = 0.9, probe_s: float = 2.0,
                  first: int = 16) -> None:
         if every < 1 or window < 1 or first < 1 or not 0.0 < margin <= 1.0 or not probe_s > 0.0:
             raise ValueError(f"KernelChoice: need every, window, first >= 1, 0 < margin <= 1 and probe_s > 0, got "
