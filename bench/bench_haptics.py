@@ -132,7 +132,7 @@ def _largest_host_net(res: Results, quick: bool) -> None:
     lower p99: sides in steps of 10, then bisected to one side."""
     from cnn_array.models.stencil import PARALLEL_CELLS
     fam = EllipsoidFamily()
-    ticks = 50 if quick else 200
+    ticks = 50 if quick else 1000         # p99: the 10th-slowest tick (of 200 it was the 2nd: one burst decided it)
     how = {}
 
     def p99_of(m: ChipDeformationModel, side: int) -> float:
