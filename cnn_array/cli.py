@@ -46,6 +46,30 @@ def _default_numba_cache() -> None:
         os.environ["NUMBA_CACHE_DIR"] = str(base / "cnnchip" / "numba")
 
 
+#: glibc ``mallopt`` parameters: blocks up to 32 MB come from the heap, which is trimmed only
+#: above 256 MB of free memory at its top (M_MMAP_THRESHOLD = -3, M_TRIM_THRESHOLD = -1)
+_MALLOPT = ((-3, 32 << 20), (-1, 256 << 20))
+
+
+def _keep_freed_memory() -> None:
+    """glibc: keep freed blocks in this process's heap so that a run's next buffers reuse pages
+    instead of faulting fresh ones in. With glibc's defaults, blocks above its moving mmap
+    threshold go back to the kernel when freed: EDGE on a 256 x 256 image through
+    ``run_template`` took 874 minor page faults per run (of its 6.6-8 ms), and 128 with this
+    (docs/performance.md, "Page faults in a short run"). Done only for ``cnnchip`` processes (a
+    library user sets ``MALLOC_MMAP_THRESHOLD_`` / ``MALLOC_TRIM_THRESHOLD_``), and skipped when
+    the user set either."""
+    if not sys.platform.startswith("linux") or {"MALLOC_MMAP_THRESHOLD_", "MALLOC_TRIM_THRESHOLD_"} & os.environ.keys():
+        return
+    import ctypes
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):        # not glibc
+        return
+    for param, value in _MALLOPT:
+        mallopt(param, value)
+
+
 def _chosen(argv: list[str]) -> str | None:
     """The subcommand named in ``argv`` (the first argument that is not an option), if any."""
     for a in argv:
@@ -115,6 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    _keep_freed_memory()
     try:
         return int(args.func(args) or 0)
     except BrokenPipeError:

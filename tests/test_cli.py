@@ -157,3 +157,32 @@ def test_figure_of_a_diverged_field_says_so(tmp_path):
         warnings.simplefilter("error")                 # no overflow or invalid-value warnings
         k = deformation_figure(tmp_path / "d.png", net.V, net.F, u, "diverged")
     assert np.isfinite(k) and (tmp_path / "d.png").stat().st_size > 1000
+
+
+_FAULTS = """
+import resource, sys, numpy as np
+if sys.argv[1] == "tuned":
+    from cnn_array.cli import _keep_freed_memory
+    _keep_freed_memory()
+def loop():
+    for mb in (1, 3, 6, 12, 24, 2, 5, 9, 18, 30):
+        a = np.ones((mb << 20) // 8)
+        del a
+loop()
+f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+for _ in range(5):
+    loop()
+print((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0) / 5)
+"""
+
+
+@pytest.mark.skipif(platform.system() != "Linux", reason="glibc mallopt")
+def test_cnnchip_keeps_freed_memory_so_buffers_do_not_fault_in_again():
+    # buffers of 1-30 MB allocated, touched and freed in turn: with glibc's defaults each big one
+    # comes back from the kernel as fresh pages; after the CLI's mallopt they are reused
+    import subprocess
+    import sys
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
+    faults = {how: float(subprocess.run([sys.executable, "-c", _FAULTS, how], capture_output=True, text=True,
+                                        env=env, check=True).stdout) for how in ("default", "tuned")}
+    assert faults["default"] > 50 and faults["tuned"] < 5, faults
