@@ -1,10 +1,11 @@
 """Run-time choice between a model's one-thread and split kernels: measure both, run the faster.
 
 Both kernels compute the same words; which one is faster depends on the host at the moment, not on
-the program. On a virtual 2-vCPU host the split kernel ran the 100 x 100 haptic tick (18 steps, one
-parallel region per step) in 0.6 ms in some phases and 1.3-3.9 ms in others, against 1.0-1.7 ms on
-one thread (docs/performance.md, "Choosing the kernel at run time"): an idle vCPU that must be
-woken for every step can cost more than the step. A model whose threads are ``auto`` therefore
+the program. On a virtual 2-vCPU host the split kernel, while it opened a parallel region per step,
+ran the 100 x 100 haptic tick (18 steps) in 0.6 ms in some phases and 1.3-3.9 ms in others, against
+1.0-1.7 ms on one thread (docs/performance.md, "Choosing the kernel at run time"): an idle vCPU
+that must be woken can cost more than the step. With one region per call it still runs at about
+half speed when another process shares a core with it. A model whose threads are ``auto`` therefore
 times its calls (seconds per step) and keeps running whichever kernel is faster now.
 
 The policy (``KernelChoice``):

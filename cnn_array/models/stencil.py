@@ -352,10 +352,9 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
         n_cells = (R2 - 2) * (P - 2)
         # compute range: flat indices P + 1 + c_lo .. P + c_hi (compute index 0 is row 1, col 1)
         nb = (c_hi - c_lo + blk - 1) // blk
-        # events per block of a step. Outside the block loop only plain loops: with parallel=True
-        # numba makes an array expression or a reduction (np.zeros, .sum()) a parallel region of
-        # its own, and each region costs a wake-up of the waiting threads on every step (about
-        # 12 us once they sleep; fixedpoint.threads lets them spin a few us first)
+        # events per block of a step. Outside the region below only plain loops: with
+        # parallel=True numba makes an array expression or a reduction (np.zeros, .sum()) a
+        # parallel region of its own, and each region costs a wake-up of the waiting threads
         ev_blk = np.empty(nb, np.int64)
         for b in range(nb):
             ev_blk[b] = 0
