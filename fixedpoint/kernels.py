@@ -238,13 +238,20 @@ class ArrayKernels(NamedTuple):
     mac_cast: Callable
 
 
+PARALLEL_MIN = 1 << 18    # elements from which ``array_kernels`` callers take the parallel variant
+
+
 @cache
-def array_kernels(rmode: int, omode: int) -> ArrayKernels:
+def array_kernels(rmode: int, omode: int, parallel: bool = True) -> ArrayKernels:
     """Element-wise array kernels with the two modes frozen in as compile-time constants.
 
     Each kernel is a closure over ``rmode``/``omode`` (numba treats them as constants, so the mode
-    branches fold away) compiled with ``cache=True`` and ``parallel=True`` (``prange`` over
-    elements; counts are reductions). Signatures, all returning (words, n_saturated, n_wrapped):
+    branches fold away) compiled with ``cache=True`` and ``parallel`` (``prange`` over elements;
+    counts are reductions). The serial variant is for arrays under ``PARALLEL_MIN`` elements: a
+    parallel region wakes the waiting threads first, 60-140 us on this project's 2-vCPU host once
+    they sleep. Quantizing with sleeping threads, serial against parallel: 9 words 10 against
+    144 us, 65 536 words 69 against 132 us, 262 144 words 216 against 231 us, 2**20 749 against
+    608 us. Signatures, all returning (words, n_saturated, n_wrapped):
 
     - ``cast(raw, d, lo, hi, wbits)``: drop ``d`` fractional bits of each word, then fit;
     - ``quantize(x, frac, lo, hi, wbits, neg_inf, scaled)``: float64 values, exactly
@@ -253,12 +260,17 @@ def array_kernels(rmode: int, omode: int) -> ArrayKernels:
       checked that every |x| 2**frac is below 2**52 with frac >= 0 (``scaled_word`` directly);
     - ``mac_cast(a, b, c, d, lo, hi, wbits)``: ``cast(a*b + c)``, exact multiply-accumulate then
       one rounding; inputs in any integer storage dtype, int64 arithmetic, output in ``a``'s dtype.
+
+    ``parallel`` is read in each body: numba's on-disk cache keys a closure on its cell values but
+    not on decorator flags, so the two variants must differ in a cell.
     """
     rmode = int(rmode)
     omode = int(omode)
+    parallel = bool(parallel)
 
-    @njit(cache=True, parallel=True)
+    @njit(cache=True, parallel=parallel)
     def cast(raw, d, lo, hi, wbits):
+        parallel  # noqa: B018  (a cell: see above)
         out = np.empty_like(raw)
         n_sat = 0
         n_wrap = 0
@@ -269,8 +281,9 @@ def array_kernels(rmode: int, omode: int) -> ArrayKernels:
             n_wrap += np.int64(ev == EV_WRAPPED)
         return out, n_sat, n_wrap
 
-    @njit(cache=True, parallel=True)
+    @njit(cache=True, parallel=parallel)
     def quantize(x, frac, lo, hi, wbits, neg_inf, scaled):
+        parallel  # noqa: B018  (a cell: see above)
         out = np.empty(x.size, np.int64)
         n_sat = 0
         n_wrap = 0
@@ -298,8 +311,9 @@ def array_kernels(rmode: int, omode: int) -> ArrayKernels:
                 n_wrap += np.int64(ev == EV_WRAPPED)
         return out, n_sat, n_wrap, n_nan
 
-    @njit(cache=True, parallel=True)
+    @njit(cache=True, parallel=parallel)
     def mac_cast(a, b, c, d, lo, hi, wbits):
+        parallel  # noqa: B018  (a cell: see above)
         out = np.empty(a.size, dtype=a.dtype)
         n_sat = 0
         n_wrap = 0

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fixedpoint.format import Format
-from fixedpoint.kernels import array_kernels
+from fixedpoint.kernels import PARALLEL_MIN, array_kernels
 from fixedpoint.modes import overflow_code, rounding_code
 
 __all__ = ["add", "add_format", "cast", "mul", "mul_format", "OverflowStats", "quantize", "to_float"]
@@ -71,8 +71,8 @@ def quantize(
     neg_inf = -fmt.max_raw if (overflow == "saturate_sym" and fmt.signed) else fmt.min_raw
     big = float(np.abs(flat).max()) if flat.size else 0.0          # NaN if any is NaN: then not scaled
     scaled = fmt.frac_bits >= 0 and big * 2.0 ** fmt.frac_bits < 2.0 ** 52
-    out, n_sat, n_wrap, n_nan = array_kernels(rc, oc).quantize(flat, fmt.frac_bits, fmt.min_raw, fmt.max_raw,
-                                                               fmt.word_bits, neg_inf, scaled)
+    k = array_kernels(rc, oc, flat.size >= PARALLEL_MIN).quantize
+    out, n_sat, n_wrap, n_nan = k(flat, fmt.frac_bits, fmt.min_raw, fmt.max_raw, fmt.word_bits, neg_inf, scaled)
     if n_nan:
         i = int(np.flatnonzero(np.isnan(flat))[0])
         raise ValueError(f"quantize to {fmt}: NaN at flat index {i}; NaN has no fixed-point value")
@@ -101,8 +101,8 @@ def cast(
     src, dst = _fmt(src), _fmt(dst)
     rc, oc = rounding_code(rounding), overflow_code(overflow)
     arr = _as_raw(raw, src, f"cast {src} -> {dst}")
-    out, n_sat, n_wrap = array_kernels(rc, oc).cast(arr.ravel(), src.frac_bits - dst.frac_bits,
-                                                     dst.min_raw, dst.max_raw, dst.word_bits)
+    out, n_sat, n_wrap = array_kernels(rc, oc, arr.size >= PARALLEL_MIN).cast(
+        arr.ravel(), src.frac_bits - dst.frac_bits, dst.min_raw, dst.max_raw, dst.word_bits)
     if stats is not None:
         stats.saturated += int(n_sat)
         stats.wrapped += int(n_wrap)

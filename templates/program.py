@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import weakref
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numba import njit
@@ -170,9 +170,10 @@ class Program:
         tap x state and self x velocity products."""
         return self.formats.acc_for(self.tap_shift)
 
-    @property
+    @cached_property
     def datapath(self) -> Datapath:
-        """The chip arithmetic of one step (shifts, word ranges, modes) as one value."""
+        """The chip arithmetic of one step (shifts, word ranges, modes) as one value (made once:
+        a program's formats do not change)."""
         return datapath(self.kind, self.integrator, self.formats, self.tap_shift)
 
     def tap_matrix(self, quantized: bool = True):
@@ -472,11 +473,14 @@ def _card_input(u, rows, cols, rule, taps, edge, edge_add, const, out):
     itself (interior cells need no boundary test)."""
     t0, t1, t2, t3, t4, t5, t6, t7, t8 = taps[0], taps[1], taps[2], taps[3], taps[4], taps[5], taps[6], taps[7], taps[8]
     for r in range(1, rows - 1):
-        a, b, d = (r - 1) * cols, r * cols, (r + 1) * cols
-        for c in range(1, cols - 1):
-            out[b + c] = (const + t0 * u[a + c - 1] + t1 * u[a + c] + t2 * u[a + c + 1]
-                          + t3 * u[b + c - 1] + t4 * u[b + c] + t5 * u[b + c + 1]
-                          + t6 * u[d + c - 1] + t7 * u[d + c] + t8 * u[d + c + 1])
+        # row views indexed by an unsigned counter: numba then drops its negative-index checks and
+        # the loop vectorises (an index like u[a + c - 1] ran 8x slower, 235 against 29 us at 256 x 256)
+        ua, ub, ud = u[(r - 1) * cols:r * cols], u[r * cols:(r + 1) * cols], u[(r + 1) * cols:(r + 2) * cols]
+        o = out[r * cols:(r + 1) * cols]
+        for c in range(np.uint64(1), np.uint64(cols - 1)):
+            o[c] = (const + t0 * ua[c - 1] + t1 * ua[c] + t2 * ua[c + 1]
+                    + t3 * ub[c - 1] + t4 * ub[c] + t5 * ub[c + 1]
+                    + t6 * ud[c - 1] + t7 * ud[c] + t8 * ud[c + 1])
     for r in range(rows):
         step = 1 if r == 0 or r == rows - 1 else max(cols - 1, 1)       # edge rows whole, else the two edge cells
         for c in range(0, cols, step):

@@ -12,6 +12,7 @@ refusal for ``refusal``.
 from __future__ import annotations
 
 import dataclasses
+import zlib
 
 import numpy as np
 import pytest
@@ -83,7 +84,7 @@ def _per_cell(card, u: np.ndarray, fm, h: float, integrator: str) -> dict:
 @pytest.mark.parametrize("shape", [(1, 1), (1, 6), (2, 3), (7, 9), (12, 5)])
 @pytest.mark.parametrize("integrator", ["chua_yang", "fsr"])
 def test_card_program_words_are_the_per_cell_construction(boundary, shape, integrator) -> None:
-    rng = np.random.default_rng(hash((boundary, shape, integrator)) % 2 ** 32)
+    rng = np.random.default_rng(zlib.crc32(repr((boundary, shape, integrator)).encode()))   # str hashes are salted
     fm = FALCON.formats
     for name in library.names():
         card = dataclasses.replace(library.load(name), boundary_kind=boundary,
@@ -200,3 +201,32 @@ def test_run_template_gives_the_words_of_a_tiled_run_on_the_shipped_chip() -> No
     til.advance(st, run_steps(sc))
     y = np.clip(st.x[0] / (1 << FALCON.formats.state.frac_bits), -1, 1).reshape(img.shape)
     np.testing.assert_array_equal(run_template("EDGE", img), y)
+
+
+def test_a_level_checks_a_problem_once_and_every_other_problem_afresh(monkeypatch) -> None:
+    """``Level.require`` remembers the problem it accepted last (a run checks it, then the level's
+    ``initial`` does): that one is not checked again, a different one is, and a refusal stays one."""
+    from cnn_array.levels.base import Unsupported
+    lv = levels.get("fixed")
+    prob = scene_problem(image_scene("EDGE", make("shapes", 40, 40), chip="falcon-fpga", model="fixed"))
+    calls = []
+    real = type(lv).supports
+    monkeypatch.setattr(type(lv), "supports", lambda self, p: calls.append(p) or real(self, p))
+    lv.require(prob)
+    lv.initial(prob)
+    assert calls == [prob]
+    small = dataclasses.replace(prob, chip=dataclasses.replace(FALCON, name="small", memory=ChipMemory(8, 1, 1)))
+    for _ in range(2):
+        with pytest.raises(Unsupported):
+            lv.require(small)
+    assert calls == [prob, small, small]
+    lv.require(prob)                                    # a refusal does not replace the accepted problem
+    assert len(calls) == 3
+
+
+def test_an_image_scenes_hash_covers_its_pixels() -> None:
+    img = make("shapes", 40, 40)
+    other = img.copy()
+    other[17, 3] = -other[17, 3]
+    a, b = image_scene("EDGE", img), image_scene("EDGE", img.copy())
+    assert a.hash == b.hash != image_scene("EDGE", other).hash != image_scene("HOLE", img).hash

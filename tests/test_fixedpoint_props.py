@@ -181,3 +181,29 @@ def test_quantize_one_product_path_is_exact_on_hard_values(fmt, rounding, overfl
     assert np.abs(x).max() * 2.0 ** f < 2.0 ** 52
     assert fast.tolist() == ref
     assert slow.tolist() == ref
+
+
+@pytest.mark.parametrize("rounding", MODES_R)
+@pytest.mark.parametrize("overflow", MODES_O)
+def test_the_serial_and_parallel_array_kernels_give_the_same_words_and_counts(rounding, overflow):
+    """``ops`` runs arrays under ``PARALLEL_MIN`` elements on the serial variant of the array
+    kernels (no thread wake-up) and larger ones on the parallel variant: both are the same
+    closure, so they must agree word for word, with the same event counts, on each path
+    (one product per value, mantissa split, infinities and NaN)."""
+    from fixedpoint.kernels import array_kernels
+    rc, oc = fp.rounding_code(rounding), fp.overflow_code(overflow)
+    ser, par = array_kernels(rc, oc, False), array_kernels(rc, oc, True)
+    rng = np.random.default_rng(7)
+    fmt = fp.Format(12, 6)
+    x = np.concatenate([rng.uniform(-40, 40, 5000), _hard_values(6), [np.inf, -np.inf, np.nan]])
+    for scaled in (True, False):
+        xs = x[np.isfinite(x)] if scaled else x
+        args = (xs, fmt.frac_bits, fmt.min_raw, fmt.max_raw, fmt.word_bits, fmt.min_raw, scaled)
+        a, b = ser.quantize(*args), par.quantize(*args)
+        np.testing.assert_array_equal(a[0], b[0])
+        assert a[1:] == b[1:] and a[1] + a[2] > 0                 # some saturated or wrapped: counts exercised
+    raw = rng.integers(-(1 << 20), 1 << 20, 5000)
+    a, b = ser.cast(raw, 9, fmt.min_raw, fmt.max_raw, fmt.word_bits), par.cast(raw, 9, fmt.min_raw, fmt.max_raw,
+                                                                              fmt.word_bits)
+    np.testing.assert_array_equal(a[0], b[0])
+    assert a[1:] == b[1:]
