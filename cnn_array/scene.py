@@ -74,8 +74,13 @@ class Scene:
 
     @property
     def hash(self) -> str:
-        """sha256 of the scene text (recorded in results)."""
-        return hashlib.sha256(self.text.encode()).hexdigest()
+        """sha256 of the scene text, and of an image scene's pixels (float64, C order) after it
+        (recorded in results). Computed when asked: a 256 x 256 image takes 0.3 ms, which a
+        ``run_template`` call that reports nothing need not pay."""
+        h = hashlib.sha256(self.text.encode())
+        if self.kind == "image" and self.image is not None:
+            h.update(np.ascontiguousarray(self.image, np.float64).tobytes())
+        return h.hexdigest()
 
 
 def names() -> list[str]:
@@ -351,7 +356,7 @@ def image_scene(template: str, image: np.ndarray | str | Path, chip: str = "falc
         raise ValueError(f"{where}: expected finite values in [-1, 1] (black = +1, white = -1)")
     stem = Path(src).stem if src != "array" else f"{img.shape[0]}x{img.shape[1]}"
     text = json.dumps({"template": card.name, "input": src, "chip": chip, "model": model, "integrator": integrator,
-                       "image_sha256": hashlib.sha256(np.ascontiguousarray(img).tobytes()).hexdigest()})
+                       "shape": list(img.shape)})               # the pixels join ``Scene.hash``
     return Scene(name=name or f"{card.name.lower()}-{stem}", description=f"{card.name} on {src}", kind="image",
                  source=src, text=text, chip=chip, integrator=integrator, model=model, outputs=["y"],
                  template_name=card.name, image=img)

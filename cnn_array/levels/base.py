@@ -19,7 +19,9 @@ same words as the fixed-point functional model at every step (``tests/test_confo
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -116,6 +118,7 @@ class Level:
     has_cycles: ClassVar[bool] = False   # cycle records per step
     slow: ClassVar[bool] = False         # minutes for small nets (simulated HDL)
     chunk: ClassVar[int] = 500           # steps per driver chunk
+    _accepted: weakref.ref | None = None  # the problem ``require`` accepted last
 
     def __init__(self, **options: Any) -> None:
         self.options = options
@@ -156,10 +159,15 @@ class Level:
 
     # -- shared behaviour ---------------------------------------------------------------------
     def require(self, problem: Problem) -> None:
-        """Raise ``Unsupported`` (one line) unless ``supports(problem)`` is None."""
+        """Raise ``Unsupported`` (one line) unless ``supports(problem)`` is None. The problem this
+        level last accepted is not checked again (a run checks before it announces itself, then
+        ``initial`` checks: at 256 x 256 the check of a chip's memories took 0.3 ms)."""
+        if self._accepted is not None and self._accepted() is problem:
+            return
         why = self.supports(problem)
         if why:
             raise Unsupported(f"--model {self.name}: {why}")
+        self._accepted = weakref.ref(problem)
 
     def to_si(self, state: State) -> tuple[np.ndarray, np.ndarray | None]:
         """The state in SI units (see ``si``)."""
@@ -252,8 +260,14 @@ def chip_label(chip) -> str:
     """A chip as refusals name it: its name, and its file when it is not a shipped chip."""
     if chip is None:
         return "(none)"
+    return chip.name if _shipped(chip.source) else f"{chip.name} ({chip.source})"
+
+
+@lru_cache(maxsize=64)
+def _shipped(source: str) -> bool:
+    """Whether chip file ``source`` is one of the shipped chips (its path resolved once: 60 us)."""
     from cnn_array.chips import HERE
-    return chip.name if Path(chip.source).resolve().parent == HERE else f"{chip.name} ({chip.source})"
+    return Path(source).resolve().parent == HERE
 
 
 def record_rows(record: Record, k0: int, steps: int) -> np.ndarray:

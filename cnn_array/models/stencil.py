@@ -757,14 +757,12 @@ class StencilModel:
                       threads)
         self._consts = self._pack_consts()
         self._bufs = (self._xs, self._ws, self._ev_flat, self._es, np.zeros(SYNC_WORDS, np.int64))
-        # held loads (advance_held): gather buffers for every cell; ``advance`` passes empty ones
+        # held loads (advance_held): gather buffers for every cell, made at the first held call;
+        # ``advance`` passes empty ones (the kernel reads them only when a force is held)
         n = prog.n_cells
-        self._in_coef = np.ascontiguousarray(prog.input_coef, np.int64) if prog.kind == "second_order" \
-            else np.zeros(n, np.int64)
-        self._hold = (np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((1, n, L), np.int64),
-                      np.zeros(n, np.int64), np.zeros((n, L)))
-        none = np.zeros((0, 3))
-        self._not_held = (none, self._in_coef, self._hold[3], self._hold[4], 1.0, 0, 0.0, none, none, 1.0, 1.0, 1.0)
+        self._hold: tuple | None = None
+        none, no_cells = np.zeros((0, 3)), np.zeros(0, np.int64)
+        self._not_held = (none, no_cells, no_cells, np.zeros((0, L)), 1.0, 0, 0.0, none, none, 1.0, 1.0, 1.0)
         self.no_trace = trace_buffers(None, 0, 0, L)    # (cells, x, w) of a call that records nothing
         self._no_trace = (0, *self.no_trace)
         f = prog.formats          # force words and the SI state of a held tick (advance_held)
@@ -951,11 +949,16 @@ class StencilModel:
                 raise ValueError(f"stencil model: advance_held needs {name} as a C-order float64 ({n}, 3) array, "
                                  f"got {a.dtype} {a.shape}")
         f_scale, frac, lsb_u, lsb_w, h = self._held_consts
-        hk, hc, hw, cells, vals = self._hold
+        if self._hold is None:
+            self._hold = (np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((1, n, L), np.int64),
+                          np.zeros(n, np.int64), np.zeros((n, L)),
+                          np.ascontiguousarray(self.prog.input_coef, np.int64) if self.prog.kind == "second_order"
+                          else np.zeros(n, np.int64))
+        hk, hc, hw, cells, vals, in_coef = self._hold
         ev = np.zeros(steps, np.int64)
         bad_x, bad_w, bad_in, n_loads, clipped, total = self._call(
             steps, self._geom, self._consts, self._bufs, (state.x, state.w, state.e, int(state.steps)),
-            (hk, hc, hw, (force, self._in_coef, cells, vals, f_scale, frac, float(force_limit), u, v, lsb_u, lsb_w, h)),
+            (hk, hc, hw, (force, in_coef, cells, vals, f_scale, frac, float(force_limit), u, v, lsb_u, lsb_w, h)),
             (ev, state.events_per_cell), self._no_trace)
         if n_loads < 0:
             return ev, n_loads, 0, 0
