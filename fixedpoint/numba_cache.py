@@ -17,12 +17,24 @@ caller, the cached caller would keep the old helper: a stale result, or a 4x slo
 on 2026-12-24. ``install`` adds a digest of ``HELPER_FILES`` to the source stamp of the project's
 kernels that may call them, so a change to any of them recompiles those kernels (``tests/test_numba_cache.py``
 checks the list against the kernels' cross-file calls).
+
+Symbol names: numba names a compiled function's machine code after its qualified name and a
+per-process counter (``FunctionIdentity._unique_ids``, from 1 in every process). This project
+compiles many closures that share a qualified name (``array_kernels``' kernels for each mode pair,
+serial and parallel; the stencil step loops), so two processes that compile different ones as
+their n-th function give them the same symbols, and a later process that loads both from the
+cache can run one's code for the other (numba issue #10486; once here, possibly this, as
+"NRT_adapt_ndarray_to_python: 'descr' is NULL"). ``install`` starts the counter at a random
+multiple of 2**15 below 2**63: two processes that each compile fewer than 2**15 functions give
+them the same names only if they drew the same start (probability 2**-48).
 """
 from __future__ import annotations
 
 import contextlib
 import functools
 import hashlib
+import itertools
+import os
 from pathlib import Path
 
 try:
@@ -30,7 +42,7 @@ try:
 except ImportError:  # pragma: no cover - not on this platform
     fcntl = None
 
-from numba.core import caching
+from numba.core import bytecode, caching
 
 __all__ = ["HELPER_FILES", "helpers_digest", "install"]
 
@@ -93,11 +105,22 @@ def _install_stamp() -> None:
     setattr(mixin, _PATCHED, True)
 
 
+def _install_unique_ids() -> None:
+    """Start numba's function counter at a random point (see the module docstring; idempotent)."""
+    ident = bytecode.FunctionIdentity
+    if getattr(ident, _PATCHED, False):
+        return
+    ident._unique_ids = itertools.count((int.from_bytes(os.urandom(6), "little") << 15) + 1)
+    setattr(ident, _PATCHED, True)
+
+
 def install() -> None:
-    """Add the helpers' digest to this project's kernels' cache stamps, and wrap numba's cache
-    index read-modify-write in a file lock (idempotent). Call before any project kernel is
-    decorated: a dispatcher takes its stamp when it is created."""
+    """Add the helpers' digest to this project's kernels' cache stamps, give this process's
+    compiled functions names no other process gives, and wrap numba's cache index
+    read-modify-write in a file lock (idempotent). Call before any project kernel is decorated:
+    a dispatcher takes its stamp when it is created."""
     _install_stamp()
+    _install_unique_ids()
     cls = caching.IndexDataCacheFile
     if fcntl is None or getattr(cls, _PATCHED, False):
         return

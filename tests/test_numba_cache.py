@@ -147,3 +147,36 @@ def test_the_digest_changes_with_any_helper_file(tmp_path, monkeypatch):
         assert digest() != base, rel
         p.write_bytes(old)
     assert digest() == base
+
+
+UIDS = """
+import fixedpoint  # noqa: F401  (installs the counter)
+from numba import njit
+from numba.core.bytecode import FunctionIdentity
+
+def make(k):
+    @njit
+    def f(x):
+        return x + k
+    return f
+
+f, g = make(1), make(2)
+f(1.0), g(1.0)
+a, b = (d.overloads[d.signatures[0]].fndesc.mangled_name for d in (f, g))
+print(a, b)
+"""
+
+
+def test_two_processes_name_their_same_named_closures_apart():
+    """numba names compiled code after the qualified name and a per-process counter; two processes
+    compiling different closures of one name as their n-th function would give them one symbol
+    (numba issue #10486). With the counter started at random, the same script run twice names its
+    closures apart, and within a process the two closures differ too."""
+    names = []
+    for _ in range(2):
+        out = subprocess.run([sys.executable, "-c", UIDS], cwd=ROOT, capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr[-2000:]
+        names.append(out.stdout.split())
+    (a1, b1), (a2, b2) = names
+    assert a1 != b1 and a2 != b2
+    assert {a1, b1}.isdisjoint({a2, b2})
