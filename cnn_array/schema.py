@@ -3,6 +3,7 @@ expected. Used for scenes and chip configurations."""
 from __future__ import annotations
 
 import math
+import unicodedata
 from pathlib import Path
 from typing import Any
 
@@ -87,10 +88,14 @@ class Doc:
         return int(v) if integer else float(v)
 
     def text(self, key: str, default: Any = ..., choices: tuple[str, ...] | None = None) -> str:
-        """A string (optionally one of ``choices``)."""
+        """A string (optionally one of ``choices``) without control characters other than tab and
+        newline (names and descriptions go into reports, file names and figure titles)."""
         v = self.raw(key, default)
         if not isinstance(v, str):
             self.fail(key, "a string", v)
+        bad = next((c for c in v if unicodedata.category(c) == "Cc" and c not in "\t\n"), None)
+        if bad is not None:
+            self.fail(key, f"text without control characters (found U+{ord(bad):04X}; remove it)", v)
         if choices is not None and v not in choices:
             self.fail(key, f"one of {', '.join(choices)}", v)
         return v

@@ -149,3 +149,17 @@ def test_a_waveform_into_a_missing_folder_is_listed(tmp_path, capsys):
     vcd = tmp_path / "new" / "folder" / "w.vcd"
     assert main(["run", str(_scene(tmp_path)), "--model", "cycle", "--vcd", str(vcd), "--out", str(tmp_path / "o")]) == 0
     assert vcd.is_file() and f"wrote {vcd}" in capsys.readouterr().out
+
+
+def test_a_control_character_in_a_name_is_refused_in_one_line(tmp_path, capsys):
+    """Names and descriptions reach reports, figure titles and file names: a control character
+    (here U+0006, which the fuzz found in a figure title) is refused, naming the field and the
+    character; tabs and newlines in a description are text."""
+    bad = _scene(tmp_path, "bad.yaml", **{"name: fuzz-tiny": 'name: "fuzz\\x06tiny"'})
+    assert main(["run", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bad.yaml" in err[0] and "name" in err[0] and "U+0006" in err[0], err
+    assert not (tmp_path / "o").exists()
+    ok = _scene(tmp_path, "ok.yaml", **{"description: 4 x 4": 'description: "4\\tx\\n4'})
+    ok.write_text(ok.read_text().replace("(the fuzz corpus base)", '(the fuzz corpus base)"'))
+    assert load_scene(str(ok)).description.startswith("4\tx\n4")
