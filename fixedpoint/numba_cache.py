@@ -46,7 +46,7 @@ from numba.core import bytecode, caching
 
 __all__ = ["HELPER_FILES", "helpers_digest", "install"]
 
-_PATCHED = "_cnnchip_locked"
+_PATCHED = "_cnnchip_patched"     # marks a numba class this module has patched (each patch once)
 _ROOT = Path(__file__).resolve().parents[1]
 # kernels that may compile helpers in (haptics and bench kernels call none, and may be decorated
 # before fixedpoint is imported; so may cnn_array/halo.py's and cnn_array/models/spin_barrier.py's,
