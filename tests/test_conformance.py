@@ -32,6 +32,7 @@ import dataclasses
 import functools
 import math
 
+import numba
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -47,6 +48,7 @@ from cnn_array.problem import Problem, program_problem, run_steps, scene_problem
 from cnn_array.scene import load_scene
 from cnn_array.scene import names as scene_names
 from cnn_array.models.exact import equilibrium
+from cnn_array.models.stencil import StencilModel
 from cnn_array.stability import omega_max, stable_step, step_stability
 from fixedpoint import to_float
 from templates.material import Material
@@ -445,9 +447,30 @@ class HeldTicks(Wrapped):
                      np.array(ws) if p.kind == "second_order" else None, np.arange(p.n_cells), np.concatenate(evs))
 
 
-@pytest.mark.parametrize("case_id", [c for c in CASES if not c.startswith("scene-")] + ["scene-fig3-ellipsoid"])
+class HeldTeamTicks(HeldTicks):
+    """``HeldTicks`` on the split kernel whatever the net's size: a held tick then runs on the
+    model's persistent team of threads (``cnn_array.models.team``), the master and its workers
+    sharing the blocks and meeting at the spinning barrier."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.name = "fixed-held-team"
+        self.inner.engine = lambda prog: StencilModel(prog, parallel=True)
+
+
+HELD_CASES = [c for c in CASES if not c.startswith("scene-")] + ["scene-fig3-ellipsoid"]
+needs_threads = pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="one numba thread: no team")
+
+
+@pytest.mark.parametrize("case_id", HELD_CASES)
 def test_the_one_call_tick_gives_the_reference_words(case_id):
     check_digital(HeldTicks(), case_id)
+
+
+@needs_threads
+@pytest.mark.parametrize("case_id", HELD_CASES)
+def test_the_one_call_tick_on_a_team_gives_the_reference_words(case_id):
+    check_digital(HeldTeamTicks(), case_id)
 
 
 # ------------------------------------------------------------------------------------ a planted fault
@@ -487,9 +510,10 @@ def test_a_planted_one_lsb_fault_fails_the_suite(what, level):
     check_digital(levels.get(level[0], **level[1]), "random-2nd-3000-0")   # and the level itself passes
 
 
-def test_a_planted_fault_fails_the_one_call_tick():
+@pytest.mark.parametrize("held", [HeldTicks, pytest.param(HeldTeamTicks, marks=needs_threads)])
+def test_a_planted_fault_fails_the_one_call_tick(held):
     with pytest.raises(AssertionError, match=r"step [34]"):
-        check_digital(OneLsbFault(HeldTicks(), at=3, what="w"), "random-2nd-3000-0")
+        check_digital(OneLsbFault(held(), at=3, what="w"), "random-2nd-3000-0")
 
 
 # ------------------------------------------------------------------------------------ float level

@@ -1,4 +1,5 @@
-"""A spinning barrier for the threads of one parallel region: many chip steps in one region.
+"""A spinning barrier for the threads of one parallel region: many chip steps in one region;
+and the job words of a persistent team of threads that outlives the call.
 
 numba's ``prange`` makes each loop a parallel region of its own; a kernel that opens one region
 per chip step pays the region's start and end on every step, and on a virtual host the start can
@@ -30,12 +31,18 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["PATIENCE", "SPINS", "SYNC_WORDS", "barrier", "rendezvous"]
+__all__ = ["IDLE_SPINS", "PATIENCE", "SPINS", "SYNC_WORDS", "TEAM_WORDS", "barrier", "job_done", "post_job", "rendezvous",
+           "wait_done", "wait_job"]
 
 SYNC_WORDS = 24
 SPINS = 2000             # reads with ``pause`` before a waiting thread sleeps (~10-50 us)
 PATIENCE = 200_000       # yields before the rendezvous is abandoned
 _ARRIVED, _COUNT, _GEN, _SLEEPERS = 0, 8, 16, 20
+# a persistent team's job words (``post_job``): the job counter (its low 32 bits are the futex
+# word), the workers asleep on it, the job's three arguments, the jobs the workers have finished
+TEAM_WORDS = 24
+IDLE_SPINS = 200_000     # reads with ``pause`` a team worker waits for the next job before it sleeps (~1-4 ms)
+_JOB, _JOB_SLEEPERS, _ARGS, _DONE = 0, 4, 8, 16
 # Linux x86-64: the futex system call, private wait and wake (the futex word: 32 bits, little endian)
 _SYS_FUTEX, _FUTEX_WAIT, _FUTEX_WAKE = 202, 128, 129
 _FUTEX = platform.system() == "Linux" and platform.machine().lower() in ("x86_64", "amd64")
@@ -165,3 +172,49 @@ def barrier(sync, threads, gen):
             _atomic_add(sync, _SLEEPERS, -1)
         spins += 1
     return gen + 1
+
+
+@njit(cache=True)
+def post_job(team, a0, a1, a2):
+    """Give a persistent team's workers their next job, arguments (a0, a1, a2) (a0 < 0: stop),
+    waking the workers that sleep on it. Call only once the last job is done (``wait_done``)."""
+    team[_ARGS] = a0
+    team[_ARGS + 1] = a1
+    team[_ARGS + 2] = a2
+    _atomic_add(team, _JOB, 1)                           # (seq_cst: the arguments are seen first)
+    if _FUTEX and _atomic_load(team, _JOB_SLEEPERS) > 0:
+        _futex(team, _JOB, _FUTEX_WAKE, 1 << 30)
+
+
+@njit(cache=True)
+def wait_job(team, seen, idle_spins):
+    """A team worker's wait for the job after job number ``seen``: ``idle_spins`` reads with
+    ``pause``, then asleep on the futex until ``post_job``; returns the job's arguments."""
+    spins = 0
+    while _atomic_load(team, _JOB) == seen:
+        if spins < idle_spins:
+            _relax()
+        elif not _FUTEX:
+            _yield()
+        else:
+            _atomic_add(team, _JOB_SLEEPERS, 1)
+            if _atomic_load(team, _JOB) == seen:
+                _futex(team, _JOB, _FUTEX_WAIT, seen & 0xFFFFFFFF)
+            _atomic_add(team, _JOB_SLEEPERS, -1)
+        spins += 1
+    return _atomic_load(team, _ARGS), _atomic_load(team, _ARGS + 1), _atomic_load(team, _ARGS + 2)
+
+
+@njit(cache=True)
+def job_done(team):
+    """A team worker has finished its part of the current job."""
+    _atomic_add(team, _DONE, 1)
+
+
+@njit(cache=True)
+def wait_done(team, workers):
+    """Wait until each of ``workers`` workers has finished every job posted so far."""
+    spins = 0
+    while _atomic_load(team, _DONE) != workers * _atomic_load(team, _JOB):
+        _wait(spins)
+        spins += 1

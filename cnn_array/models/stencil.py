@@ -30,8 +30,10 @@ import numba
 from numba import njit, prange
 
 from cnn_array.halo import fill_halo
-from cnn_array.models.kernel_choice import KernelChoice
-from cnn_array.models.spin_barrier import SYNC_WORDS, barrier, rendezvous
+from cnn_array.models.kernel_choice import SPLIT, KernelChoice
+from cnn_array.models.spin_barrier import (SYNC_WORDS, TEAM_WORDS, barrier, job_done, post_job,
+                                          rendezvous, wait_done, wait_job)
+from cnn_array.models.team import Team
 from cnn_array.models.fixed import FixedModel, FixedState, gather_rows, load_arrays, si_rows, trace_buffers
 from fixedpoint.kernels import dither_offset, ef_remainder, quantize_scaled
 from fixedpoint.kernels_f64 import EXACT_F64, cast_any, cast_sum_any, fit_any, rescale_any
@@ -283,8 +285,8 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
     modes = (rmode, omode, acc_omode)
     checks = (acc_check, du_check)
 
-    @njit(cache=True, parallel=parallel, fastmath={"contract"} if f64 else False)
-    def run(steps, geom, consts, bufs, io, loads, events, trace):
+    @njit(cache=True, parallel=parallel, nogil=True, fastmath={"contract"} if f64 else False)
+    def run(steps, geom, consts, bufs, io, loads, events, trace, team):
         """Advance ``steps`` steps on the caller's words io = (x, w); the groups are built by
         ``StencilModel`` (geometry, the packed constants: plane plan, masks and coefficient planes,
         padded buffers, loads, event counters, trace). Returns (bad state word, bad w word, bad input word) as ``_pack``, the
@@ -295,7 +297,15 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
         cells, held): with rows in ``held``'s force (n, 3) N (``StencilModel.advance_held``) the
         loads are gathered from it here instead, quantized once (``Program.force_words``) and held
         over every step, the clipped words booked as events of their cells, and the SI state
-        written into held's (u, v) after the steps; one call per haptic tick."""
+        written into held's (u, v) after the steps; one call per haptic tick.
+
+        ``team`` = (role, size, job words, idle spins): (0, 1, ...) runs the steps on the calling
+        thread (the split kernel: on the region's threads). On the one-thread kernel, size > 1
+        makes the call the master of a persistent team (``StencilTeam``): it posts the steps to
+        the team's workers (role 1 .. size - 1, each a thread of its own that called this with
+        the same buffers and a held force) and runs its share of the blocks with them; a worker's
+        call runs every job posted to it, waiting ``idle spins`` reads between jobs before it
+        sleeps, until a job of -1 steps. A team runs held ticks only."""
         shape, blk, c_lo, c_hi, rrule, crule, r0, r1, threads = geom
         L, R2, P = shape
         # the program's constants, packed in a few groups (``StencilModel._pack_consts``: one
@@ -319,7 +329,7 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
         pl_value = wconst[h[15]:h[16]]
         self_plane = wconst[h[16]:h[17]].reshape((L, (h[17] - h[16]) // L))
         bias = wconst[h[17]:h[18]].reshape((L, (h[18] - h[17]) // L))
-        xs, ws, ev_flat, es, sync = bufs
+        xs, ws, ev_flat, es, sync, ev_blk = bufs
         state_x, state_w, state_e, k_start = io
         load_k, load_coef, load_words, held = loads
         force, in_coef, hold_cells, hold_vals, f_scale, frac, f_lim, si_u, si_v, cu, cw, hh = held
@@ -328,9 +338,11 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
         # numba's on-disk cache keys a closure on its cell values but not on decorator flags: the
         # reference makes ``parallel`` a cell, so the serial and parallel variants do not collide
         parallel  # noqa: B018
+        role, team_n, team_words, idle_spins = team
+        worker = role > 0
         n_loads = load_k.size
         holding = force.shape[0] > 0
-        if holding:                                     # the tick's loaded rows, as the host writes them
+        if holding and not worker:                      # the tick's loaded rows, as the host writes them
             n_loads = gather_rows(force, L, hold_cells, hold_vals)
             if n_loads < 0:
                 return -1, -1, False, n_loads, 0, 0
@@ -340,256 +352,282 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
                 load_coef[t] = in_coef[i]
                 if quantize_scaled(hold_vals[t], f_scale, frac, s_lo, s_hi, s_bits, rmode, load_words[0, t]) >= 0:
                     return -1, -1, False, -1 - i, 0, 0
-        # the caller's words into the padded buffers (one call per advance: dispatch costs)
-        bad_x, bad_w, bad_in = _pack(state_x, state_w, xs, ws, R2 - 2, P - 2, r0, r1, s_lo, s_hi, v_lo, v_hi, narrow,
-                                     load_words)
-        if bad_x >= 0 or bad_w >= 0 or bad_in:
-            return bad_x, bad_w, bad_in, n_loads, 0, 0  # refused before any step ran
-        _fill_halo(xs[0], R2 - 2, P - 2, rrule, crule)
-        if shaped:                                      # remainders into both step buffers
-            _copy_remainders(state_e, es[0], R2 - 2, P - 2, True)
-            _copy_remainders(state_e, es[1], R2 - 2, P - 2, True)
         n_cells = (R2 - 2) * (P - 2)
         # compute range: flat indices P + 1 + c_lo .. P + c_hi (compute index 0 is row 1, col 1)
         nb = (c_hi - c_lo + blk - 1) // blk
-        # events per block of a step. Outside the region below only plain loops: with
-        # parallel=True numba makes an array expression or a reduction (np.zeros, .sum()) a
-        # parallel region of its own, and each region costs a wake-up of the waiting threads
-        ev_blk = np.empty(nb, np.int64)
-        for b in range(nb):
-            ev_blk[b] = 0
+        if not worker:
+            # the caller's words into the padded buffers (one call per advance: dispatch costs)
+            bad_x, bad_w, bad_in = _pack(state_x, state_w, xs, ws, R2 - 2, P - 2, r0, r1, s_lo, s_hi, v_lo, v_hi,
+                                         narrow, load_words)
+            if bad_x >= 0 or bad_w >= 0 or bad_in:
+                return bad_x, bad_w, bad_in, n_loads, 0, 0  # refused before any step ran
+            _fill_halo(xs[0], R2 - 2, P - 2, rrule, crule)
+            if shaped:                                      # remainders into both step buffers
+                _copy_remainders(state_e, es[0], R2 - 2, P - 2, True)
+                _copy_remainders(state_e, es[1], R2 - 2, P - 2, True)
+            # events per block of a step (ev_blk, shared by the threads). Outside the region below
+            # only plain loops: with parallel=True numba makes an array expression or a reduction
+            # (np.zeros, .sum()) a parallel region of its own, and each region costs a wake-up of
+            # the waiting threads
+            for b in range(nb):
+                ev_blk[b] = 0
+            if team_n > 1:
+                # a team's master: its workers have left the last job's barriers before the barrier
+                # words are cleared (a worker still waiting there would miss its wake-up)
+                wait_done(team_words, team_n - 1)
+            for i in range(SYNC_WORDS):
+                sync[i] = 0
+            if team_n > 1:              # ... then the steps to its waiting workers
+                post_job(team_words, steps, n_loads, k_start)
         # one parallel region per call: the split kernel's threads take fixed runs of blocks and
         # meet twice a step at a spinning barrier (``spin_barrier``: the region's start can cost
-        # more than a step on a virtual host); the one-thread kernel runs the same loops once
+        # more than a step on a virtual host); the one-thread kernel runs the same loops once, or
+        # (a team) on its own thread beside the team's workers, which loop here over their jobs
         n_thr = min(threads, nb) if parallel else 1
-        for i in range(SYNC_WORDS):
-            sync[i] = 0
         for tid in prange(n_thr):
-            # the steps run only once every thread of the region is in, else in none of them (the
-            # model then reruns the call on one thread)
-            my_steps = steps if n_thr == 1 or rendezvous(sync, n_thr) else 0
-            b_lo = tid * nb // n_thr
-            b_hi = (tid + 1) * nb // n_thr
-            gen = 0
-            for k in range(my_steps):
-                cur = k & 1
-                x = xs[cur]
-                xn = xs[1 - cur]
-                w = ws[cur]
-                wn = ws[1 - cur]
-                for b in range(b_lo, b_hi):
-                    # every inner loop runs over 1-D views with a range() index: numba then drops its
-                    # negative-index checks and the loops vectorise (4x faster than 2-D indexing)
-                    k0 = c_lo + b * blk
-                    n = min(blk, c_hi - k0)
-                    o = k0 + P + 1
-                    acc = np.empty((L, n), dtype=word)
-                    blk_ev = 0
-                    hot = ev_blk[b] > 0                     # events in this block last step
-                    for p in range(L):
-                        if has_bias:
-                            acc[p, :] = bias[p, k0:k0 + n]
-                        elif lay_set[p] == 0:
-                            acc[p, :] = 0
-                    # bundles: 3 source words (layer, offset) feed 3 destination layers, 9 planes in
-                    # one pass: each source word is loaded once for three taps and each accumulator
-                    # once for three, which is what bounds this loop (load ports, not multipliers)
-                    for u in range(bn_dst.shape[0]):
-                        a0 = acc[bn_dst[u, 0]]
-                        a1 = acc[bn_dst[u, 1]]
-                        a2 = acc[bn_dst[u, 2]]
-                        x0 = x[bn_q[u, 0], o + bn_off[u, 0]:o + bn_off[u, 0] + n]
-                        x1 = x[bn_q[u, 1], o + bn_off[u, 1]:o + bn_off[u, 1] + n]
-                        x2 = x[bn_q[u, 2], o + bn_off[u, 2]:o + bn_off[u, 2] + n]
-                        c00 = planes[bn_row[u, 0, 0], k0:k0 + n]
-                        c01 = planes[bn_row[u, 0, 1], k0:k0 + n]
-                        c02 = planes[bn_row[u, 0, 2], k0:k0 + n]
-                        c10 = planes[bn_row[u, 1, 0], k0:k0 + n]
-                        c11 = planes[bn_row[u, 1, 1], k0:k0 + n]
-                        c12 = planes[bn_row[u, 1, 2], k0:k0 + n]
-                        c20 = planes[bn_row[u, 2, 0], k0:k0 + n]
-                        c21 = planes[bn_row[u, 2, 1], k0:k0 + n]
-                        c22 = planes[bn_row[u, 2, 2], k0:k0 + n]
-                        if bn_set[u] != 0 and not has_bias:
-                            # the first bundle into these layers sets their accumulators (no zeroing pass)
-                            for t in range(n):
-                                y0 = _out(word(x0[t]), one, kind)
-                                y1 = _out(word(x1[t]), one, kind)
-                                y2 = _out(word(x2[t]), one, kind)
-                                a0[t] = word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
-                                a1[t] = word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
-                                a2[t] = word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
-                        else:
-                            for t in range(n):
-                                y0 = _out(word(x0[t]), one, kind)
-                                y1 = _out(word(x1[t]), one, kind)
-                                y2 = _out(word(x2[t]), one, kind)
-                                # left to right: with contraction each product is one fused multiply-add
-                                a0[t] = a0[t] + word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
-                                a1[t] = a1[t] + word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
-                                a2[t] = a2[t] + word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
-                    for p in range(L):
-                        ap = acc[p]
-                        # the other streamed planes three at a time, then space-invariant taps (registers)
-                        j_end = pl_start[p] + pl_streamed[p]
-                        j = pl_start[p]
-                        while j < j_end:
-                            c0 = planes[pl_row[j], k0:k0 + n]
-                            x0 = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
-                            if j + 3 <= j_end:
-                                c1 = planes[pl_row[j + 1], k0:k0 + n]
-                                x1 = x[pl_q[j + 1], o + pl_off[j + 1]:o + pl_off[j + 1] + n]
-                                c2 = planes[pl_row[j + 2], k0:k0 + n]
-                                x2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
+            seen = 0                                    # (a team worker: the jobs it has taken)
+            while True:
+                nl, ks, hl = n_loads, k_start, holding  # the job's loaded cells, first step, held force
+                if worker:
+                    my_steps, nl, ks = wait_job(team_words, seen, idle_spins)
+                    seen += 1
+                    if my_steps < 0:
+                        break
+                    me, nt, hl = role, team_n, True
+                elif parallel:
+                    # the steps run only once every thread of the region is in, else in none of
+                    # them (the model then reruns the call on one thread)
+                    me, nt = tid, n_thr
+                    my_steps = steps if n_thr == 1 or rendezvous(sync, n_thr) else 0
+                else:
+                    me, nt, my_steps = 0, team_n, steps
+                b_lo = me * nb // nt
+                b_hi = (me + 1) * nb // nt
+                gen = 0
+                for k in range(my_steps):
+                    cur = k & 1
+                    x = xs[cur]
+                    xn = xs[1 - cur]
+                    w = ws[cur]
+                    wn = ws[1 - cur]
+                    for b in range(b_lo, b_hi):
+                        # every inner loop runs over 1-D views with a range() index: numba then drops its
+                        # negative-index checks and the loops vectorise (4x faster than 2-D indexing)
+                        k0 = c_lo + b * blk
+                        n = min(blk, c_hi - k0)
+                        o = k0 + P + 1
+                        acc = np.empty((L, n), dtype=word)
+                        blk_ev = 0
+                        hot = ev_blk[b] > 0                     # events in this block last step
+                        for p in range(L):
+                            if has_bias:
+                                acc[p, :] = bias[p, k0:k0 + n]
+                            elif lay_set[p] == 0:
+                                acc[p, :] = 0
+                        # bundles: 3 source words (layer, offset) feed 3 destination layers, 9 planes in
+                        # one pass: each source word is loaded once for three taps and each accumulator
+                        # once for three, which is what bounds this loop (load ports, not multipliers)
+                        for u in range(bn_dst.shape[0]):
+                            a0 = acc[bn_dst[u, 0]]
+                            a1 = acc[bn_dst[u, 1]]
+                            a2 = acc[bn_dst[u, 2]]
+                            x0 = x[bn_q[u, 0], o + bn_off[u, 0]:o + bn_off[u, 0] + n]
+                            x1 = x[bn_q[u, 1], o + bn_off[u, 1]:o + bn_off[u, 1] + n]
+                            x2 = x[bn_q[u, 2], o + bn_off[u, 2]:o + bn_off[u, 2] + n]
+                            c00 = planes[bn_row[u, 0, 0], k0:k0 + n]
+                            c01 = planes[bn_row[u, 0, 1], k0:k0 + n]
+                            c02 = planes[bn_row[u, 0, 2], k0:k0 + n]
+                            c10 = planes[bn_row[u, 1, 0], k0:k0 + n]
+                            c11 = planes[bn_row[u, 1, 1], k0:k0 + n]
+                            c12 = planes[bn_row[u, 1, 2], k0:k0 + n]
+                            c20 = planes[bn_row[u, 2, 0], k0:k0 + n]
+                            c21 = planes[bn_row[u, 2, 1], k0:k0 + n]
+                            c22 = planes[bn_row[u, 2, 2], k0:k0 + n]
+                            if bn_set[u] != 0 and not has_bias:
+                                # the first bundle into these layers sets their accumulators (no zeroing pass)
                                 for t in range(n):
-                                    ap[t] = (ap[t] + word(c0[t]) * _out(word(x0[t]), one, kind)
-                                             + word(c1[t]) * _out(word(x1[t]), one, kind)
-                                             + word(c2[t]) * _out(word(x2[t]), one, kind))
-                                j += 3
+                                    y0 = _out(word(x0[t]), one, kind)
+                                    y1 = _out(word(x1[t]), one, kind)
+                                    y2 = _out(word(x2[t]), one, kind)
+                                    a0[t] = word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
+                                    a1[t] = word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
+                                    a2[t] = word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
                             else:
                                 for t in range(n):
-                                    ap[t] += word(c0[t]) * _out(word(x0[t]), one, kind)
-                                j += 1
-                        # registers three at a time too: one accumulator load and store per three taps
-                        j_end = pl_start[p + 1]
-                        while j < j_end:
-                            xq = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
-                            cv = pl_value[j]
-                            if j + 3 <= j_end:
-                                xq1 = x[pl_q[j + 1], o + pl_off[j + 1]:o + pl_off[j + 1] + n]
-                                xq2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
-                                cv1 = pl_value[j + 1]
-                                cv2 = pl_value[j + 2]
-                                for t in range(n):
-                                    ap[t] = (ap[t] + cv * _out(word(xq[t]), one, kind) + cv1 * _out(word(xq1[t]), one, kind)
-                                             + cv2 * _out(word(xq2[t]), one, kind))
-                                j += 3
-                            else:
-                                for t in range(n):
-                                    ap[t] += cv * _out(word(xq[t]), one, kind)
-                                j += 1
-                        for t in range(n_loads):               # input words of the loaded cells
-                            kk = load_k[t] - k0
-                            if kk >= 0 and kk < n:
-                                ap[kk] += word(load_coef[t] * load_words[0 if holding else k, t, p])
-                        xp = x[p, o:o + n]
-                        xnp = xn[p, o:o + n]
-                        wp = w[p, o:o + n]
-                        wnp = wn[p, o:o + n]
-                        scp = self_plane[p, k0:k0 + n] if has_self_plane else self_plane[p, 0:1]
-                        # every cell of the block is updated without a per-cell branch (vectorises);
-                        # fixed cells and halo columns get their words back afterwards; events are
-                        # booked per live cell in a block that had some last step, else counted and
-                        # (usually none) booked only if there are any
-                        lm = live_mask[k0:k0 + n]
-                        evb = ev_flat[k0:k0 + n]
-                        flagged = 0
-                        # two loops on purpose: one loop with the `hot` test inside does not vectorise
-                        # (measured 1.2x slower at 128 x 128 x 3, 1.8x on 512 x 512 EDGE)
-                        if shaped:
-                            # noise-shaped casts (second order): remainders and dither offsets per
-                            # cell, events booked per live cell as they come
-                            ewp = es[cur, 0, p, o:o + n]
-                            eup = es[cur, 1, p, o:o + n]
-                            ewn = es[1 - cur, 0, p, o:o + n]
-                            eun = es[1 - cur, 1, p, o:o + n]
-                            for t in range(n):
-                                dw = word(0)
-                                dq = word(0)
-                                if dither:                  # global cell of padded flat index o + t
-                                    cell = ((o + t) // P - 1) * (P - 2) + (o + t) % P - 1
-                                    g = 2 * (p * n_cells + cell)
-                                    dw = word(dither_offset(seed, k_start + k, g, d))
-                                    dq = word(dither_offset(seed, k_start + k, g + 1, dv))
-                                nx, nw, e0, e1, e = _cell_shaped(ap[t], word(xp[t]), word(wp[t]), ewp[t], eup[t], dw, dq,
-                                                                 scp[t] if has_self_plane else self_const, kind, modes, c,
-                                                                 ef)
-                                xnp[t] = nx
-                                wnp[t] = nw
-                                ewn[t] = e0
-                                eun[t] = e1
-                                e &= lm[t]
-                                evb[t] += e
-                                blk_ev += e
-                        elif kind < 2 and hot:
-                            # second order: the w words in one pass, then the x words from them, the
-                            # same arithmetic as ``_cell`` (two short dependency chains per cell keep
-                            # more cells in flight than one long one: the one-thread step runs 5 %
-                            # faster)
-                            for t in range(n):
-                                nw, e = _cell_w(ap[t], word(wp[t]), scp[t] if has_self_plane else self_const, modes, c,
-                                                acc_check)
-                                wnp[t] = nw
-                                e &= lm[t]
-                                evb[t] += e
-                                blk_ev += e
-                            for t in range(n):
-                                nx, e = _cell_x(word(xp[t]), wnp[t] if kind == KIND_SYMPLECTIC else word(wp[t]), modes,
-                                                c, du_check)
-                                xnp[t] = nx
-                                e &= lm[t]
-                                evb[t] += e
-                                blk_ev += e
-                        elif kind < 2:
-                            for t in range(n):
-                                nw, e = _cell_w(ap[t], word(wp[t]), scp[t] if has_self_plane else self_const, modes, c,
-                                                acc_check)
-                                wnp[t] = nw
-                                flagged += e
-                            for t in range(n):
-                                nx, e = _cell_x(word(xp[t]), wnp[t] if kind == KIND_SYMPLECTIC else word(wp[t]), modes,
-                                                c, du_check)
-                                xnp[t] = nx
-                                flagged += e
-                        elif hot:
-                            # the block had events last step (a net that saturates keeps doing so):
-                            # book them per live cell as they come instead of counting them twice
-                            for t in range(n):
-                                nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]),
-                                                  scp[t] if has_self_plane else self_const, kind, modes, c, checks)
-                                xnp[t] = nx
-                                e &= lm[t]
-                                evb[t] += e
-                                blk_ev += e
-                        else:
-                            for t in range(n):
-                                nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]),
-                                                  scp[t] if has_self_plane else self_const, kind, modes, c, checks)
-                                xnp[t] = nx
-                                flagged += e
-                        for f in range(still_start[b], still_start[b + 1]):
-                            t = still_k[f] - k0
-                            xnp[t] = xp[t]
-                            if kind < 2:
-                                wnp[t] = wp[t]
+                                    y0 = _out(word(x0[t]), one, kind)
+                                    y1 = _out(word(x1[t]), one, kind)
+                                    y2 = _out(word(x2[t]), one, kind)
+                                    # left to right: with contraction each product is one fused multiply-add
+                                    a0[t] = a0[t] + word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
+                                    a1[t] = a1[t] + word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
+                                    a2[t] = a2[t] + word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
+                        for p in range(L):
+                            ap = acc[p]
+                            # the other streamed planes three at a time, then space-invariant taps (registers)
+                            j_end = pl_start[p] + pl_streamed[p]
+                            j = pl_start[p]
+                            while j < j_end:
+                                c0 = planes[pl_row[j], k0:k0 + n]
+                                x0 = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
+                                if j + 3 <= j_end:
+                                    c1 = planes[pl_row[j + 1], k0:k0 + n]
+                                    x1 = x[pl_q[j + 1], o + pl_off[j + 1]:o + pl_off[j + 1] + n]
+                                    c2 = planes[pl_row[j + 2], k0:k0 + n]
+                                    x2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
+                                    for t in range(n):
+                                        ap[t] = (ap[t] + word(c0[t]) * _out(word(x0[t]), one, kind)
+                                                 + word(c1[t]) * _out(word(x1[t]), one, kind)
+                                                 + word(c2[t]) * _out(word(x2[t]), one, kind))
+                                    j += 3
+                                else:
+                                    for t in range(n):
+                                        ap[t] += word(c0[t]) * _out(word(x0[t]), one, kind)
+                                    j += 1
+                            # registers three at a time too: one accumulator load and store per three taps
+                            j_end = pl_start[p + 1]
+                            while j < j_end:
+                                xq = x[pl_q[j], o + pl_off[j]:o + pl_off[j] + n]
+                                cv = pl_value[j]
+                                if j + 3 <= j_end:
+                                    xq1 = x[pl_q[j + 1], o + pl_off[j + 1]:o + pl_off[j + 1] + n]
+                                    xq2 = x[pl_q[j + 2], o + pl_off[j + 2]:o + pl_off[j + 2] + n]
+                                    cv1 = pl_value[j + 1]
+                                    cv2 = pl_value[j + 2]
+                                    for t in range(n):
+                                        ap[t] = (ap[t] + cv * _out(word(xq[t]), one, kind) + cv1 * _out(word(xq1[t]), one, kind)
+                                                 + cv2 * _out(word(xq2[t]), one, kind))
+                                    j += 3
+                                else:
+                                    for t in range(n):
+                                        ap[t] += cv * _out(word(xq[t]), one, kind)
+                                    j += 1
+                            for t in range(nl):                    # input words of the loaded cells
+                                kk = load_k[t] - k0
+                                if kk >= 0 and kk < n:
+                                    ap[kk] += word(load_coef[t] * load_words[0 if hl else k, t, p])
+                            xp = x[p, o:o + n]
+                            xnp = xn[p, o:o + n]
+                            wp = w[p, o:o + n]
+                            wnp = wn[p, o:o + n]
+                            scp = self_plane[p, k0:k0 + n] if has_self_plane else self_plane[p, 0:1]
+                            # every cell of the block is updated without a per-cell branch (vectorises);
+                            # fixed cells and halo columns get their words back afterwards; events are
+                            # booked per live cell in a block that had some last step, else counted and
+                            # (usually none) booked only if there are any
+                            lm = live_mask[k0:k0 + n]
+                            evb = ev_flat[k0:k0 + n]
+                            flagged = 0
+                            # two loops on purpose: one loop with the `hot` test inside does not vectorise
+                            # (measured 1.2x slower at 128 x 128 x 3, 1.8x on 512 x 512 EDGE)
                             if shaped:
-                                es[1 - cur, 0, p, o + t] = es[cur, 0, p, o + t]
-                                es[1 - cur, 1, p, o + t] = es[cur, 1, p, o + t]
-                        if flagged:
-                            # rare: a quiet block has events; recount them per live cell from the same
-                            # inputs (the old words and the tap sums are still there)
-                            for t in range(n):
-                                e = _cell(ap[t], word(xp[t]), word(wp[t]), scp[t] if has_self_plane else self_const,
-                                          kind, modes, c, checks)[2] & lm[t]
-                                evb[t] += e
-                                blk_ev += e
-                    ev_blk[b] = blk_ev
-                gen = barrier(sync, n_thr, gen)
-                if tid == 0:                    # the step's serial part, between two barriers
-                    _fill_halo(xn, R2 - 2, P - 2, rrule, crule)
-                    n_ev = 0
-                    for b in range(nb):
-                        n_ev += ev_blk[b]
-                    ev_step[k] = n_ev
-                    if trace_every > 0 and (k + 1) % trace_every == 0:        # as fixed.record_trace
-                        row = (k + 1) // trace_every - 1
-                        if row < trace_u.shape[0]:
-                            wt = wn if kind < 2 else ws[0]
-                            for p in range(L):
-                                for t in range(trace_k.size):
-                                    trace_u[row, p, t] = np.int64(xn[p, trace_k[t]])
-                                    trace_w[row, p, t] = np.int64(wt[p, trace_k[t]])
-                gen = barrier(sync, n_thr, gen)
+                                # noise-shaped casts (second order): remainders and dither offsets per
+                                # cell, events booked per live cell as they come
+                                ewp = es[cur, 0, p, o:o + n]
+                                eup = es[cur, 1, p, o:o + n]
+                                ewn = es[1 - cur, 0, p, o:o + n]
+                                eun = es[1 - cur, 1, p, o:o + n]
+                                for t in range(n):
+                                    dw = word(0)
+                                    dq = word(0)
+                                    if dither:                  # global cell of padded flat index o + t
+                                        cell = ((o + t) // P - 1) * (P - 2) + (o + t) % P - 1
+                                        g = 2 * (p * n_cells + cell)
+                                        dw = word(dither_offset(seed, ks + k, g, d))
+                                        dq = word(dither_offset(seed, ks + k, g + 1, dv))
+                                    nx, nw, e0, e1, e = _cell_shaped(ap[t], word(xp[t]), word(wp[t]), ewp[t], eup[t], dw, dq,
+                                                                     scp[t] if has_self_plane else self_const, kind, modes, c,
+                                                                     ef)
+                                    xnp[t] = nx
+                                    wnp[t] = nw
+                                    ewn[t] = e0
+                                    eun[t] = e1
+                                    e &= lm[t]
+                                    evb[t] += e
+                                    blk_ev += e
+                            elif kind < 2 and hot:
+                                # second order: the w words in one pass, then the x words from them, the
+                                # same arithmetic as ``_cell`` (two short dependency chains per cell keep
+                                # more cells in flight than one long one: the one-thread step runs 5 %
+                                # faster)
+                                for t in range(n):
+                                    nw, e = _cell_w(ap[t], word(wp[t]), scp[t] if has_self_plane else self_const, modes, c,
+                                                    acc_check)
+                                    wnp[t] = nw
+                                    e &= lm[t]
+                                    evb[t] += e
+                                    blk_ev += e
+                                for t in range(n):
+                                    nx, e = _cell_x(word(xp[t]), wnp[t] if kind == KIND_SYMPLECTIC else word(wp[t]), modes,
+                                                    c, du_check)
+                                    xnp[t] = nx
+                                    e &= lm[t]
+                                    evb[t] += e
+                                    blk_ev += e
+                            elif kind < 2:
+                                for t in range(n):
+                                    nw, e = _cell_w(ap[t], word(wp[t]), scp[t] if has_self_plane else self_const, modes, c,
+                                                    acc_check)
+                                    wnp[t] = nw
+                                    flagged += e
+                                for t in range(n):
+                                    nx, e = _cell_x(word(xp[t]), wnp[t] if kind == KIND_SYMPLECTIC else word(wp[t]), modes,
+                                                    c, du_check)
+                                    xnp[t] = nx
+                                    flagged += e
+                            elif hot:
+                                # the block had events last step (a net that saturates keeps doing so):
+                                # book them per live cell as they come instead of counting them twice
+                                for t in range(n):
+                                    nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]),
+                                                      scp[t] if has_self_plane else self_const, kind, modes, c, checks)
+                                    xnp[t] = nx
+                                    e &= lm[t]
+                                    evb[t] += e
+                                    blk_ev += e
+                            else:
+                                for t in range(n):
+                                    nx, nw, e = _cell(ap[t], word(xp[t]), word(wp[t]),
+                                                      scp[t] if has_self_plane else self_const, kind, modes, c, checks)
+                                    xnp[t] = nx
+                                    flagged += e
+                            for f in range(still_start[b], still_start[b + 1]):
+                                t = still_k[f] - k0
+                                xnp[t] = xp[t]
+                                if kind < 2:
+                                    wnp[t] = wp[t]
+                                if shaped:
+                                    es[1 - cur, 0, p, o + t] = es[cur, 0, p, o + t]
+                                    es[1 - cur, 1, p, o + t] = es[cur, 1, p, o + t]
+                            if flagged:
+                                # rare: a quiet block has events; recount them per live cell from the same
+                                # inputs (the old words and the tap sums are still there)
+                                for t in range(n):
+                                    e = _cell(ap[t], word(xp[t]), word(wp[t]), scp[t] if has_self_plane else self_const,
+                                              kind, modes, c, checks)[2] & lm[t]
+                                    evb[t] += e
+                                    blk_ev += e
+                        ev_blk[b] = blk_ev
+                    gen = barrier(sync, nt, gen)
+                    if me == 0:                     # the step's serial part, between two barriers
+                        _fill_halo(xn, R2 - 2, P - 2, rrule, crule)
+                        n_ev = 0
+                        for b in range(nb):
+                            n_ev += ev_blk[b]
+                        ev_step[k] = n_ev
+                        if trace_every > 0 and (k + 1) % trace_every == 0:        # as fixed.record_trace
+                            row = (k + 1) // trace_every - 1
+                            if row < trace_u.shape[0]:
+                                wt = wn if kind < 2 else ws[0]
+                                for p in range(L):
+                                    for t in range(trace_k.size):
+                                        trace_u[row, p, t] = np.int64(xn[p, trace_k[t]])
+                                        trace_w[row, p, t] = np.int64(wt[p, trace_k[t]])
+                    gen = barrier(sync, nt, gen)
+                if not worker:
+                    break
+                job_done(team_words)          # (its writes are in: the step's last barrier)
+        if worker:
+            return -1, -1, False, 0, 0, 0
         if n_thr > 1 and sync[0] < 0:
             return ABANDONED, -1, False, n_loads, 0, 0  # no step ran
         ev_total = 0
@@ -756,7 +794,13 @@ class StencilModel:
         self._geom = (self.shape, self.block, self.span[0], self.span[1], self.rrule, self.crule, *self.rows_run,
                       threads)
         self._consts = self._pack_consts()
-        self._bufs = (self._xs, self._ws, self._ev_flat, self._es, np.zeros(SYNC_WORDS, np.int64))
+        n_blocks = -(-span // self.block) if span > 0 else 0
+        self._bufs = (self._xs, self._ws, self._ev_flat, self._es, np.zeros(SYNC_WORDS, np.int64),
+                      np.zeros(max(n_blocks, 1), np.int64))        # (events per block of a step)
+        # the team argument of a call on the calling thread alone; the held split tick's team of
+        # threads (``cnn_array.models.team``), started at its first call
+        self._solo = (0, 1, np.zeros(TEAM_WORDS, np.int64), 0)
+        self._team: Team | None = None
         # held loads (advance_held): gather buffers for every cell, made at the first held call;
         # ``advance`` passes empty ones (the kernel reads them only when a force is held)
         n = prog.n_cells
@@ -765,6 +809,7 @@ class StencilModel:
         self._not_held = (none, no_cells, no_cells, np.zeros((0, L)), 1.0, 0, 0.0, none, none, 1.0, 1.0, 1.0)
         self.no_trace = trace_buffers(None, 0, 0, L)    # (cells, x, w) of a call that records nothing
         self._no_trace = (0, *self.no_trace)
+        self._team_size = min(threads, n_blocks)     # (the held split tick's threads)
         f = prog.formats          # force words and the SI state of a held tick (advance_held)
         self._held_shape = (n, L)
         self._held_consts = (float(prog.f_scale), f.state.frac_bits, math.ldexp(prog.u_scale, -f.state.frac_bits),
@@ -959,7 +1004,7 @@ class StencilModel:
         bad_x, bad_w, bad_in, n_loads, clipped, total = self._call(
             steps, self._geom, self._consts, self._bufs, (state.x, state.w, state.e, int(state.steps)),
             (hk, hc, hw, (force, in_coef, cells, vals, f_scale, frac, float(force_limit), u, v, lsb_u, lsb_w, h)),
-            (ev, state.events_per_cell), self._no_trace)
+            (ev, state.events_per_cell), self._no_trace, held=True)
         if n_loads < 0:
             return ev, n_loads, 0, 0
         if bad_x >= 0 or bad_w >= 0 or bad_in:
@@ -967,22 +1012,23 @@ class StencilModel:
         state.book(steps, ev)
         return ev, n_loads, clipped, total
 
-    def _call(self, steps: int, *args: object) -> tuple:
+    def _call(self, steps: int, *args: object, held: bool = False) -> tuple:
         """One kernel call of ``steps`` steps: the split or the one-thread kernel as ``parallel``
-        says, or (threads auto on a large net) the one ``choice`` picks, timed for it."""
+        says, or (threads auto on a large net) the one ``choice`` picks, timed for it. A held
+        tick (``held``) runs split on the model's team of threads instead of a parallel region."""
         c = self.choice
         if c is None:
-            out = self._runs[self.parallel](steps, *args)
+            out = self._run(int(self.parallel), steps, args, held)
         else:
             self._calls += 1
             if self._calls == 2:
                 # a zero-step call loads (or compiles) the one-thread kernel at the second call (a
                 # run of one call never needs it), not in the middle of a run at its first probe (a
                 # real-time loop would miss ticks); it packs and unpacks the same words, books nothing
-                self._runs[0](0, *args)
+                self._runs[0](0, *args, self._solo)
             k = c.pick()
             t0 = time.perf_counter()
-            out = self._runs[k](steps, *args)
+            out = self._run(k, steps, args, held)
             c.record(k, time.perf_counter() - t0, steps)
         if out[0] == ABANDONED:
             # the region had fewer threads than it was built for (numba.set_num_threads lowered,
@@ -992,8 +1038,23 @@ class StencilModel:
                               "within about 0.1 s, so the call ran on one thread (same words); pass "
                               "threads='one' (parallel=False) to skip the split kernel", RuntimeWarning, stacklevel=3)
                 self._warned_abandoned = True
-            out = self._runs[0](steps, *args)
+            out = self._runs[0](steps, *args, self._solo)
         return out
+
+    def _run(self, k: int, steps: int, args: tuple, held: bool) -> tuple:
+        """Kernel ``k`` (one thread or split) for one call; a held split call on the team."""
+        if k != SPLIT:
+            return self._runs[0](steps, *args, self._solo)
+        if not held or self._team_size < 2:
+            return self._runs[1](steps, *args, self._solo)
+        if self._team is None or not self._team.alive:
+            geom, consts, bufs, io, loads = args[:5]
+            # the workers' own arguments: the shared buffers, no caller's arrays (they use none)
+            blank = tuple(np.zeros_like(a[..., :0]) if isinstance(a, np.ndarray) else a for a in io)
+            self._team = Team(self._runs[0], (geom, consts, bufs, blank, (*loads[:3], self._not_held),
+                                              (np.zeros(0, np.int64), np.zeros(0, np.int64)), self._no_trace),
+                              self._team_size)
+        return self._runs[0](steps, *args, self._team.master)
 
     def _refuse(self, state: FixedState, bad_x: int, bad_w: int, bad_in: bool) -> None:
         """ValueError naming the first word a call refused (the kernel ran no step then)."""
