@@ -24,15 +24,19 @@ the barriers completed (its low 32 bits are the futex word), word 20 the threads
 """
 from __future__ import annotations
 
+import functools
 import platform
+import time
+
+import numpy as np
 
 from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["IDLE_SPINS", "PATIENCE", "SPINS", "SYNC_WORDS", "TEAM_WORDS", "barrier", "job_done", "post_job", "rendezvous",
-           "wait_done", "wait_job"]
+__all__ = ["IDLE_S", "PATIENCE", "SPINS", "SYNC_WORDS", "TEAM_WORDS", "barrier", "job_done", "post_job", "reads_per_s",
+           "rendezvous", "wait_done", "wait_job"]
 
 SYNC_WORDS = 24
 SPINS = 2000             # reads with ``pause`` before a waiting thread sleeps (~10-50 us)
@@ -41,7 +45,7 @@ _ARRIVED, _COUNT, _GEN, _SLEEPERS = 0, 8, 16, 20
 # a persistent team's job words (``post_job``): the job counter (its low 32 bits are the futex
 # word), the workers asleep on it, the job's three arguments, the jobs the workers have finished
 TEAM_WORDS = 24
-IDLE_SPINS = 200_000     # reads with ``pause`` a team worker waits for the next job before it sleeps (~1-4 ms)
+IDLE_S = 1e-3            # a team worker waits this long for the next job, spinning, before it sleeps
 _JOB, _JOB_SLEEPERS, _ARGS, _DONE = 0, 4, 8, 16
 # Linux x86-64: the futex system call, private wait and wake (the futex word: 32 bits, little endian)
 _SYS_FUTEX, _FUTEX_WAIT, _FUTEX_WAKE = 202, 128, 129
@@ -218,3 +222,27 @@ def wait_done(team, workers):
     while _atomic_load(team, _DONE) != workers * _atomic_load(team, _JOB):
         _wait(spins)
         spins += 1
+
+
+@njit(cache=True)
+def _spin_reads(words, n):
+    """``n`` spin reads of ``words[0]`` (an acquire load and a ``pause`` each), as ``wait_job``."""
+    s = 0
+    for _ in range(n):
+        s += _atomic_load(words, 0)
+        _relax()
+    return s
+
+
+@functools.cache
+def reads_per_s() -> float:
+    """Spin reads per second on this machine (``pause`` takes 3-40 ns by CPU): the fastest of five
+    timings of 20 000 reads, so that a spin of ``IDLE_S`` seconds can be counted in reads."""
+    words = np.zeros(1, np.int64)
+    _spin_reads(words, 10)
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.perf_counter()
+        _spin_reads(words, 20_000)
+        best = min(best, time.perf_counter() - t0)
+    return 20_000 / max(best, 1e-9)

@@ -8,11 +8,14 @@ its workers should still be waiting, awake, when the next tick comes.
 
 ``Team`` starts ``size - 1`` Python threads, each of which calls the compiled kernel once, as a
 worker (role 1 .. size - 1; the kernel is compiled with ``nogil``). A worker's call does not
-return between jobs: it waits for the next one on the team's job words
-(``spin_barrier.wait_job``: ``idle_spins`` reads with ``pause``, about 1-4 ms, then asleep on a
-futex), runs its share of the blocks beside the master, and waits again. The master is the
-thread that calls the model: it passes ``master`` as the kernel's team argument, and the kernel
-posts the steps to the workers (``post_job``) once the last job is done (``wait_done``).
+return between jobs: it waits for the next one on the team's job words (``spin_barrier.wait_job``:
+spinning for ``IDLE_S`` = 1 ms, counted in reads with ``pause`` at the rate measured once per
+process, then asleep on a futex), runs its share of the blocks beside the master, and waits
+again. The master is the thread that calls the model: it passes ``master`` as the kernel's team
+argument, and the kernel posts the steps to the workers (``post_job``) once the last job is done
+(``wait_done``). A worker that spun a whole tick's gap competes with a CPU-bound neighbour for its
+core; on a busy machine the model's kernel choice moves the tick to one thread and the worker
+sleeps.
 
 The workers stop when the team is collected (its model gone) or at exit: a job of -1 steps. A
 forked child has none of its parent's threads, so a team belongs to the process that made it
@@ -27,18 +30,20 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cnn_array.models.spin_barrier import IDLE_SPINS, TEAM_WORDS, post_job, wait_done
+from cnn_array.models.spin_barrier import IDLE_S, TEAM_WORDS, post_job, reads_per_s, wait_done
 
 __all__ = ["Team"]
 
 
 class Team:
     """Workers 1 .. size - 1 of ``kernel``, started now; ``args`` are the kernel's arguments after
-    ``steps`` and before the team tuple (the buffers the workers share with the master)."""
+    ``steps`` and before the team tuple (the buffers the workers share with the master). A worker
+    spins ``idle_s`` seconds for the next job before it sleeps."""
 
-    def __init__(self, kernel: Callable, args: tuple, size: int, idle_spins: int = IDLE_SPINS) -> None:
+    def __init__(self, kernel: Callable, args: tuple, size: int, idle_s: float = IDLE_S) -> None:
         if size < 2:
             raise ValueError(f"Team: needs at least 2 threads (a master and a worker), got size={size}")
+        idle_spins = int(idle_s * reads_per_s())
         self.size = int(size)
         self.words = np.zeros(TEAM_WORDS, np.int64)
         self.pid = os.getpid()
