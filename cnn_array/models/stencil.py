@@ -285,7 +285,9 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
     modes = (rmode, omode, acc_omode)
     checks = (acc_check, du_check)
 
-    @njit(cache=True, parallel=parallel, nogil=True, fastmath={"contract"} if f64 else False)
+    # nogil on the one-thread kernel only: a team's threads run it at once; the split kernel's
+    # step measured 2 % slower with it (128 x 128 x 3, 40 interleaved calls, three runs)
+    @njit(cache=True, parallel=parallel, nogil=not parallel, fastmath={"contract"} if f64 else False)
     def run(steps, geom, consts, bufs, io, loads, events, trace, team):
         """Advance ``steps`` steps on the caller's words io = (x, w); the groups are built by
         ``StencilModel`` (geometry, the packed constants: plane plan, masks and coefficient planes,
@@ -301,7 +303,7 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
 
         ``team`` = (role, size, job words, idle spins): (0, 1, ...) runs the steps on the calling
         thread (the split kernel: on the region's threads). On the one-thread kernel, size > 1
-        makes the call the master of a persistent team (``StencilTeam``): it posts the steps to
+        makes the call the master of a persistent team (``cnn_array.models.team``): it posts the steps to
         the team's workers (role 1 .. size - 1, each a thread of its own that called this with
         the same buffers and a held force) and runs its share of the blocks with them; a worker's
         call runs every job posted to it, waiting ``idle spins`` reads between jobs before it
