@@ -193,3 +193,16 @@ def _steps_only(res: Results, fam: EllipsoidFamily, side: int) -> None:
                 f"{m.macs_per_step() / np.count_nonzero(~prog.fixed):.0f} MAC per live cell and step")
     res.add(f"steps_only_tick_s.{side}x{side}", min(best.values()), "s",
             "the faster of the two: over 1 ms, no saving outside the step loop brings this net to 1 kHz")
+    # the other part of a tick: a held call of no steps (gather the force, pack, unpack, SI state;
+    # split: on the model's team of threads, whose job post and wait come on top)
+    n = prog.n_cells
+    f = np.zeros((n, 3))
+    f[n - side // 2] = (0.0, 0.0, -0.005)
+    u, v = np.empty((n, 3)), np.empty((n, 3))
+    for th, parallel in (("one", False), ("split", True)):
+        m = StencilModel(prog, parallel=parallel)
+        st = m.initial()
+        m.advance_held(st, steps, f, 1.0, u, v)                 # (starts the team)
+        t = median_time(lambda m=m, st=st: m.advance_held(st, 0, f, 1.0, u, v), repeat=15, min_time=0.01)
+        res.add(f"tick_fixed_s.{side}x{side}.{th}", t, "s", "a held tick of no steps: force gathered, state in and out "
+                f"of the padded layout, SI state ({'one thread' if th == 'one' else 'on the team of threads'})")
