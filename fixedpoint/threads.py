@@ -13,7 +13,8 @@ two steps of one call (halo fill, event sum), short enough that a thread left wa
 sleeps almost at once. (Since the stencil's split kernel runs a whole call in one region, its
 threads meeting between steps at ``cnn_array.models.spin_barrier``, this spin matters between
 calls and for the other parallel kernels; a held haptic tick split over the cores does not use
-libgomp at all: it runs on a team of threads that spins 1 ms between ticks, ``cnn_array.models.team``.) Measured on this project's 2-vCPU host, three interleaved runs each
+libgomp at all: it runs on a team of threads that spins 1 ms between ticks,
+``cnn_array.models.team``.) Measured on this project's 2-vCPU host, three interleaved runs each
 (docs/performance.md, "Running on a busy machine"): the 80 x 80 haptic tick split over both
 threads p50 1308 / 1330 / 845 -> 836 / 654 / 670 us; the 128 x 128 x 3 array step beside a
 CPU-bound process 1.51-1.56x -> 1.56-2.07x its quiet time (target 2.5; 1000 spins gave 2.8-2.9x).
