@@ -172,3 +172,16 @@ def test_threads_auto_alternating_the_team_and_one_thread_keeps_the_words():
     ticks = [(max(s, 1), f) for s, f in _ticks(prog, 13, 16)]
     _same(_run(one, a, ticks, 1.0), _run(auto, b, ticks, 1.0))
     assert ran.count(0) >= 3 and ran.count(1) >= 3 and auto._team is not None, ran
+
+
+def test_a_team_stopped_right_after_a_zero_step_first_tick_does_not_hang():
+    # a zero-step tick meets no barrier, so the master returns before its worker may have entered
+    # the kernel (which takes the GIL); stopping the team then waits for that worker
+    prog = _large()
+    for _ in range(5):
+        _, _, team, b = _pair(prog)
+        n = prog.n_cells
+        team.advance_held(b, 0, np.zeros((n, 3)), 1.0, np.zeros((n, 3)), np.zeros((n, 3)))
+        t0 = time.monotonic()
+        team._team.stop()
+        assert time.monotonic() - t0 < 10 and not team._team.alive

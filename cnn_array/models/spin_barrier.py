@@ -215,9 +215,11 @@ def job_done(team):
     _atomic_add(team, _DONE, 1)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def wait_done(team, workers):
-    """Wait until each of ``workers`` workers has finished every job posted so far."""
+    """Wait until each of ``workers`` workers has finished every job posted so far. Called from
+    Python (stopping a team) it releases the GIL: a worker that has not yet entered the kernel
+    needs it to get there."""
     spins = 0
     while _atomic_load(team, _DONE) != workers * _atomic_load(team, _JOB):
         _wait(spins)
