@@ -677,7 +677,9 @@ class StencilModel:
     with more than one numba thread), ``choice`` (by default on such nets: the
     ``kernel_choice.KernelChoice`` that times the calls and runs the faster of the one-thread and
     the split kernel; None when ``parallel`` was given), ``rows_run`` (the grid rows a step
-    computes: whole fixed rows at either end are left out).
+    computes: whole fixed rows at either end are left out). A held tick split over the cores
+    (``advance_held``) runs on the model's team of threads (``cnn_array.models.team``, started at
+    the first such tick): the caller and workers that wait in the kernel between ticks.
 
     The model owns the padded state buffers a call runs on, so one model serves one caller at a
     time (two threads advancing the same model at once would share them); states are the caller's.
