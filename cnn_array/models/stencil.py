@@ -303,9 +303,10 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
 
         ``team`` = (role, size, job words, idle spins): (0, 1, ...) runs the steps on the calling
         thread (the split kernel: on the region's threads). On the one-thread kernel, size > 1
-        makes the call the master of a persistent team (``cnn_array.models.team``): it posts the steps to
-        the team's workers (role 1 .. size - 1, each a thread of its own that called this with
-        the same buffers and a held force) and runs its share of the blocks with them; a worker's
+        makes the call the master of a persistent team (``cnn_array.models.team``): it posts the
+        steps, loaded rows and first step to the team's workers (role 1 .. size - 1, each a thread
+        of its own that called this with the same buffers; the master gathers the force into
+        them) and runs its share of the blocks with them; a worker's
         call runs every job posted to it, waiting ``idle spins`` reads between jobs before it
         sleeps, until a job of -1 steps. A team runs held ticks only."""
         shape, blk, c_lo, c_hi, rrule, crule, r0, r1, threads = geom
