@@ -455,7 +455,7 @@ def test_cli_bad_input_is_one_line_exit_2(tmp_path, capsys):
 
 @pytest.mark.parametrize("n", [1, 63, 64, 65, 200, 8100])
 def test_the_tick_gather_and_si_rows_equal_numpy(n):
-    """The tick's gather (rows counted 64 at a time) and SI conversion (an interleaved loop for
+    """The tick's gather (rows tested 64 at a time, negative zeros too) and SI conversion (an interleaved loop for
     three layers, int32 conversions for narrow words) against numpy: the loaded rows, their
     components and the first NaN row in row order; u = x cu and v = (w cw) / h bit for bit, narrow
     and 64-bit words, three layers and two (the generic loop)."""
@@ -467,6 +467,8 @@ def test_the_tick_gather_and_si_rows_equal_numpy(n):
             f[rows, rng.integers(0, m, rows.size)] = rng.normal(size=rows.size)
             if m == 4:
                 f[rng.integers(0, n), 3] = np.nan          # outside the first L columns: ignored
+            if _ % 2:
+                f[f == 0] = -0.0                           # a negative zero is no load
             cells, vals = np.zeros(n, np.int64), np.zeros((n, 3))
             got = gather_rows(f, 3, cells, vals)
             want = np.flatnonzero((f[:, :3] != 0).any(axis=1))

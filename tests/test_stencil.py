@@ -110,6 +110,32 @@ def _large() -> Program:
 # ---------------------------------------------------------------------------------------------
 # back ends, layouts, events, the parallel kernel
 
+def test_int16_planes_add_the_wider_words_remainders():
+    """The default scene's taps exceed 16 bits in a few cells: its planes are int16 and those cells'
+    remainders are added one by one, with the CSR model's words. Dropping the remainders changes the
+    words (so the comparison sees them); a program whose taps are mostly wider (28-bit) keeps wider
+    planes and has no remainders."""
+    from cnn_array.problem import build_template, make_program
+    from cnn_array.scene import load_scene
+    sc = load_scene("fig3-ellipsoid")
+    prog = make_program(build_template(sc), sc)
+    m = StencilModel(prog)
+    assert m.planes.dtype == np.int16 and 0 < m.wide[0].size <= stencil.NARROW_SHARE * m.planes.size
+    assert np.abs(m.wide[5]).min() > 0
+    rng = np.random.default_rng(8)
+    x0, w0 = random_state(rng, prog)
+    _compare(prog, 40, x0=x0, w0=w0)
+    fm = FixedModel(prog)
+    a, b = fm.initial(x0, w0), m.initial(x0, w0)
+    m.wide = (*m.wide[:5], np.zeros_like(m.wide[5]))
+    m._consts = m._pack_consts()
+    fm.advance(a, 40)
+    m.advance(b, 40)
+    assert not np.array_equal(b.x.reshape(a.x.shape), a.x)
+    wide = StencilModel(_wide())
+    assert wide.planes.dtype.itemsize > 2 and wide.wide[0].size == 0
+
+
 def test_int64_back_end_self_plane_accumulator_fit_and_events():
     """28-bit words and taps fail the 2**52 bound (int64 words); graded damping gives a self plane.
     A moderate run, then extreme words everywhere (fixed cells too) and full-scale loads: events."""

@@ -200,17 +200,20 @@ def gather_rows(force, L, cells, vals):
     loaded cells of a haptic tick): their ids into ``cells``, their L components into ``vals``
     (n, L); returns the number of rows, or -1 - i when row i holds a NaN in those columns.
 
-    A tick loads a few rows of thousands: the rows are counted 64 at a time in a branch-free loop
-    over the flat array (a NaN is != 0 too), and only a chunk with a non-zero word is looked at
-    row by row (8100 rows: 5 us instead of 32 us row by row)."""
+    A tick loads a few rows of thousands: 64 rows at a time, the bits of their words but the sign
+    are or-ed in a branch-free loop over a 1-D view (a vector loop: a NaN has bits too, -0.0 none),
+    and only a chunk with a non-zero word is looked at row by row (10 000 rows: 1.6 us; the same
+    loop comparing each word with 0 over an index range took 13 us, row by row about 40 us)."""
     n, m = force.shape
     ff = force.reshape(n * m)
+    bits = ff.view(np.uint64)
     nl = 0
     for i0 in range(0, n, 64):
         i1 = min(i0 + 64, n)
-        hit = 0
-        for k in range(i0 * m, i1 * m):
-            hit += ff[k] != 0.0
+        chunk = bits[i0 * m:i1 * m]
+        hit = np.uint64(0)
+        for k in range(chunk.size):
+            hit |= chunk[k] << np.uint64(1)
         if hit == 0:
             continue
         for i in range(i0, i1):

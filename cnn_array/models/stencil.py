@@ -8,10 +8,11 @@ pitch of ``cols + 2``: the neighbour (dr, dc) of flat index i is i + dr * pitch 
 cell, so one tap of the template is one contiguous, vectorisable multiply-add over a block of the
 array (the halo columns ride along and are discarded). Taps that are zero for every cell are
 absent, space-invariant ones are registers (docs/microarch.md), the others are planes of
-coefficient words; bundles of nine planes (three source words feeding three layers) run in one
-pass. A step runs block by block (rows split over the machine's cores on large nets): the taps
-accumulate into an L1-resident block per layer, which is then finalised (accumulator fit,
-rounding casts, update, events) before the next block.
+coefficient words (int16, with the few wider words' remainders added cell by cell); bundles of
+nine planes (three source words feeding three layers) run in one pass. A step runs block by
+block (rows split over the machine's cores on large nets): the taps accumulate into an
+L1-resident block per layer, which is then finalised (accumulator fit, rounding casts, update,
+events) before the next block.
 
 Two arithmetic back ends share the loop: float64 words, used whenever every raw word and partial
 sum provably stays below 2**52 (exact, and it vectorises: AVX2 has no 64-bit integer multiply,
@@ -44,8 +45,13 @@ from templates.program import Program, grid_boundary, register_cell
 __all__ = ["BLOCK", "PARALLEL_CELLS", "StencilModel", "block_length"]
 
 _F64 = np.dtype(np.float64)
-_N_PARTS = 14                       # int64 arrays packed into the kernel's first constant argument
-_HEAD = _N_PARTS + 1 + 4            # its header: the bounds of those parts and of the 3 word parts
+_N_PARTS = 19                       # int64 arrays packed into the kernel's first constant argument
+_N_WORDS = 4                        # word arrays packed into its second
+_HEAD = _N_PARTS + 1 + _N_WORDS + 1  # the first's header: the bounds of both argument's parts
+# coefficient planes are int16 when at most this share of their words is wider: the wider words'
+# remainders (word - int16 part) are added after the bundles, one by one (exact integer sums in
+# any order, under the bound ``_bounds`` checks); the bundle loop streams half the bytes of float32
+NARROW_SHARE = 1 / 32
 PARALLEL_CELLS = 4096               # nets at least this large split blocks over the machine's cores
 # about this many flat words per block: its accumulators (3 layers: 96 KB) stay in L2. Larger than
 # an L1-sized block (1024) because each block sets up its plane views and loops afresh: 4096 ran
@@ -329,9 +335,12 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
         bn_off, bn_row = ints[h[7]:h[8]].reshape((nbn, 3)), ints[h[8]:h[9]].reshape((nbn, 3, 3))
         bn_set, lay_set, live_mask = ints[h[9]:h[10]], ints[h[10]:h[11]], ints[h[11]:h[12]]
         still_k, still_start = ints[h[12]:h[13]], ints[h[13]:h[14]]
-        pl_value = wconst[h[15]:h[16]]
-        self_plane = wconst[h[16]:h[17]].reshape((L, (h[17] - h[16]) // L))
-        bias = wconst[h[17]:h[18]].reshape((L, (h[18] - h[17]) // L))
+        wide_k, wide_p, wide_q, wide_off = ints[h[14]:h[15]], ints[h[15]:h[16]], ints[h[16]:h[17]], ints[h[17]:h[18]]
+        wide_start = ints[h[18]:h[19]]
+        pl_value = wconst[h[20]:h[21]]
+        self_plane = wconst[h[21]:h[22]].reshape((L, (h[22] - h[21]) // L))
+        bias = wconst[h[22]:h[23]].reshape((L, (h[23] - h[22]) // L))
+        wide_rest = wconst[h[23]:h[24]]
         xs, ws, ev_flat, es, sync, ev_blk = bufs
         state_x, state_w, state_e, k_start = io
         load_k, load_coef, load_words, held = loads
@@ -464,6 +473,10 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
                                     a0[t] = a0[t] + word(c00[t]) * y0 + word(c01[t]) * y1 + word(c02[t]) * y2
                                     a1[t] = a1[t] + word(c10[t]) * y0 + word(c11[t]) * y1 + word(c12[t]) * y2
                                     a2[t] = a2[t] + word(c20[t]) * y0 + word(c21[t]) * y1 + word(c22[t]) * y2
+                        # the remainders of plane words wider than the planes' int16 (a few cells)
+                        for f in range(wide_start[b], wide_start[b + 1]):
+                            t = wide_k[f] - k0
+                            acc[wide_p[f], t] += wide_rest[f] * _out(word(x[wide_q[f], o + wide_off[f] + t]), one, kind)
                         for p in range(L):
                             ap = acc[p]
                             # the other streamed planes three at a time, then space-invariant taps (registers)
@@ -657,6 +670,22 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
     return run
 
 
+def _int16_planes(planes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``planes`` (rows, M) as int16 plus (row, column, remainder word) of each word beyond int16,
+    by column, when those are at most ``NARROW_SHARE`` of the words; else ``planes`` and none."""
+    none = np.zeros(0, np.int64)
+    if planes.dtype.itemsize <= 2:
+        return planes, none, none, none
+    i16 = np.iinfo(np.int16)
+    wide = (planes < i16.min) | (planes > i16.max)
+    if np.count_nonzero(wide) > NARROW_SHARE * planes.size:
+        return planes, none, none, none
+    narrow = np.clip(planes, i16.min, i16.max).astype(np.int16)
+    cols, rows = np.nonzero(wide.T)                     # by column (compute index), then row
+    rest = planes[rows, cols].astype(np.int64) - narrow[rows, cols]
+    return narrow, rows.astype(np.int64), cols.astype(np.int64), rest
+
+
 def _narrowest(words: np.ndarray) -> np.dtype:
     """Narrowest signed integer dtype holding every word (the coefficient stream is the step's traffic)."""
     m = int(np.abs(words).max()) if words.size else 0
@@ -672,7 +701,10 @@ class StencilModel:
     ``StencilModel.applicable(prog)`` says whether the program's tap table follows per-axis
     boundary rules (every shipped grid net and card does); otherwise use ``FixedModel``.
     Attributes a reader may want: ``f64`` (which back end runs), ``planes`` (the streamed
-    coefficient planes), ``bn_*`` (bundles of nine planes run in one pass), ``pl_scalar`` (which
+    coefficient planes: int16 when at most ``NARROW_SHARE`` of their words are wider, else the
+    narrowest type that holds them), ``wide`` (the wider words' remainders, added cell by cell:
+    compute index, destination layer, source layer, source offset, start per block, remainder),
+    ``bn_*`` (bundles of nine planes run in one pass), ``pl_scalar`` (which
     of the other taps are registers), ``parallel`` (rows may be split over the cores: the
     constructor's ``parallel``, or by default nets of ``PARALLEL_CELLS`` cells or more on a machine
     with more than one numba thread), ``choice`` (by default on such nets: the
@@ -721,11 +753,14 @@ class StencilModel:
         big = max((float(np.abs(t[5]).max()) for t in streamed), default=0.0)
         dt = np.dtype(np.float32) if self.f64 and big < 2 ** 24 else \
             _narrowest(np.concatenate([t[5] for t in streamed]) if streamed else np.zeros(0, np.int64))
-        self.planes = np.zeros((max(len(streamed), 1), M), dt)
+        planes = np.zeros((max(len(streamed), 1), M), dt)
         row = {}
         for r, t in enumerate(streamed):
-            self.planes[r] = self._flat(t[5].reshape(R, C))
+            planes[r] = self._flat(t[5].reshape(R, C))
             row[id(t)] = r
+        # int16 planes when few words are wider (``NARROW_SHARE``): (plane row, compute index,
+        # remainder) of those words, by compute index
+        self.planes, wide_r, wide_k, wide_rest = _int16_planes(planes)
         self.bn_dst = np.array([dst for dst, keys in bundles], np.int64).reshape(-1, 3)
         self.bn_q = np.array([[k[0] for k in keys] for dst, keys in bundles], np.int64).reshape(-1, 3)
         self.bn_off = np.array([[k[1] for k in keys] for dst, keys in bundles], np.int64).reshape(-1, 3)
@@ -780,6 +815,11 @@ class StencilModel:
         self.still_k = np.flatnonzero(~live).astype(np.int64)
         bounds = np.minimum(self.span[0] + self.block * np.arange(-(-span // self.block) + 1), self.span[1])
         self.still_start = np.searchsorted(self.still_k, bounds).astype(np.int64)
+        # the wide words' remainders, by block: (compute index, destination and source layer,
+        # source offset, start per block; remainder words)
+        tap = np.array([(t[0], t[2], t[3]) for t in streamed], np.int64).reshape(-1, 3)[wide_r]
+        self.wide = (wide_k, tap[:, 0].copy(), tap[:, 1].copy(), tap[:, 2].copy(),
+                     np.searchsorted(wide_k, bounds).astype(np.int64), wide_rest.astype(word))
         # padded state words of two steps (advance), one flat array per layer
         self._xs = np.zeros((2, L, (R + 2) * P), word)
         self._ws = np.zeros((2, L, (R + 2) * P), word)
@@ -822,14 +862,16 @@ class StencilModel:
 
     def _pack_consts(self) -> tuple:
         """The kernel's constants: int64 parts (a header of _HEAD offsets: the bounds of the
-        _N_PARTS plan, bundle, mask and still-cell arrays that follow it, then the bounds of the
-        three parts of the word array), the words (register taps, self and bias planes), the
+        _N_PARTS plan, bundle, mask, still-cell and wide-word arrays that follow it, then the bounds of
+        the _N_WORDS parts of the word array), the words (register taps, self and bias planes, the
+        remainders of the wide plane words), the
         coefficient planes, the self coefficient, the formats (``Datapath.consts``) and the
         dither seed."""
         ints = [self.pl_start, self.pl_streamed, self.pl_row, self.pl_q, self.pl_off, self.bn_dst, self.bn_q,
-                self.bn_off, self.bn_row, self.bn_set, self.lay_set, self.live_mask, self.still_k, self.still_start]
-        words = [self.pl_value, self.self_plane, self.bias]
-        assert len(ints) == _N_PARTS
+                self.bn_off, self.bn_row, self.bn_set, self.lay_set, self.live_mask, self.still_k, self.still_start,
+                *self.wide[:5]]
+        words = [self.pl_value, self.self_plane, self.bias, self.wide[5]]
+        assert len(ints) == _N_PARTS and len(words) == _N_WORDS
         head = np.concatenate([np.cumsum([0] + [a.size for a in ints]) + _HEAD, np.cumsum([0] + [a.size for a in words])])
         packed = np.concatenate([head] + [np.asarray(a, np.int64).ravel() for a in ints]).astype(np.int64)
         wconst = np.concatenate([np.asarray(a).ravel() for a in words]).astype(self.pl_value.dtype)
@@ -869,6 +911,7 @@ class StencilModel:
         bias words, the state read and written (x, and w for second-order cells), padded layout."""
         L, S = self.prog.n_layers, self.span[1] - self.span[0]
         words = self.planes.itemsize * (9 * len(self.bn_dst) + int(self.pl_streamed.sum())) * S
+        words += self.wide[0].size * (8 * 5 + 8)          # the wide words' remainders and their indices
         per_cell = (self.self_plane.itemsize if self.layout[0] else 0) + (self.bias.itemsize if self.layout[1] else 0)
         words += L * S * per_cell
         state = 2 if self.prog.kind == "second_order" else 1
