@@ -241,24 +241,30 @@ def si_rows(x, w, cu, cw, h, u, v, narrow):
     """u[i, p] = x[p, i] cu and v[i, p] = (w[p, i] cw) / h for the (L, n) state (x, w) into (n, >= L)
     C-order arrays (the same float64 operations as ``to_float(words) * u_scale`` and ``... / h``).
     ``narrow``: every word fits 32 bits (vector int32 -> float64 conversions; AVX2 has none for
-    int64). Three layers into (n, 3) arrays go as one interleaved loop (8100 cells: 26 us, the
-    generic loop 59 us)."""
+    int64). Three layers into (n, 3) arrays go as one interleaved loop in a function of its own
+    (10 000 cells: 7.7 us; the same loop beside the generic one in one function 19-37 us, the
+    generic loop alone about 70 us)."""
     L, n = x.shape
     if L == 3 and u.shape[1] == 3 and v.shape[1] == 3:
-        uf, vf = u.reshape(3 * n), v.reshape(3 * n)
-        x0, x1, x2, w0, w1, w2 = x[0], x[1], x[2], w[0], w[1], w[2]
-        for i in range(n):
-            uf[3 * i] = _as_f64(x0[i], narrow) * cu
-            uf[3 * i + 1] = _as_f64(x1[i], narrow) * cu
-            uf[3 * i + 2] = _as_f64(x2[i], narrow) * cu
-            vf[3 * i] = (_as_f64(w0[i], narrow) * cw) / h
-            vf[3 * i + 1] = (_as_f64(w1[i], narrow) * cw) / h
-            vf[3 * i + 2] = (_as_f64(w2[i], narrow) * cw) / h
+        _si_rows3(x, w, cu, cw, h, u.reshape(3 * n), v.reshape(3 * n), narrow)
         return
     for i in range(n):
         for p in range(L):
             u[i, p] = x[p, i] * cu
             v[i, p] = (w[p, i] * cw) / h
+
+
+@njit(cache=True)
+def _si_rows3(x, w, cu, cw, h, uf, vf, narrow):
+    """``si_rows`` of three layers into flat (3 n) views of (n, 3) arrays (a vector loop)."""
+    x0, x1, x2, w0, w1, w2 = x[0], x[1], x[2], w[0], w[1], w[2]
+    for i in range(x0.size):
+        uf[3 * i] = _as_f64(x0[i], narrow) * cu
+        uf[3 * i + 1] = _as_f64(x1[i], narrow) * cu
+        uf[3 * i + 2] = _as_f64(x2[i], narrow) * cu
+        vf[3 * i] = (_as_f64(w0[i], narrow) * cw) / h
+        vf[3 * i + 1] = (_as_f64(w1[i], narrow) * cw) / h
+        vf[3 * i + 2] = (_as_f64(w2[i], narrow) * cw) / h
 
 
 def load_arrays(load_cells, load_values, steps: int, layers: int, n_cells: int,

@@ -10,9 +10,9 @@ array (the halo columns ride along and are discarded). Taps that are zero for ev
 absent, space-invariant ones are registers (docs/microarch.md), the others are planes of
 coefficient words (int16, with the few wider words' remainders added cell by cell); bundles of
 nine planes (three source words feeding three layers) run in one pass. A step runs block by
-block (rows split over the machine's cores on large nets): the taps accumulate into an
-L1-resident block per layer, which is then finalised (accumulator fit, rounding casts, update,
-events) before the next block.
+block (rows split over the machine's cores on large nets): the taps accumulate into the
+block's accumulator rows (L2-resident), which are then finalised (accumulator fit, rounding
+casts, update, events) before the next block.
 
 Two arithmetic back ends share the loop: float64 words, used whenever every raw word and partial
 sum provably stays below 2**52 (exact, and it vectorises: AVX2 has no 64-bit integer multiply,
