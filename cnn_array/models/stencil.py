@@ -753,7 +753,8 @@ class StencilModel:
         big = max((float(np.abs(t[5]).max()) for t in streamed), default=0.0)
         dt = np.dtype(np.float32) if self.f64 and big < 2 ** 24 else \
             _narrowest(np.concatenate([t[5] for t in streamed]) if streamed else np.zeros(0, np.int64))
-        planes = np.zeros((max(len(streamed), 1), M), dt)
+        # (a program of register taps only gets one row of zeros, never read)
+        planes = np.zeros((len(streamed), M) if streamed else (1, 1), dt)
         row = {}
         for r, t in enumerate(streamed):
             planes[r] = self._flat(t[5].reshape(R, C))
