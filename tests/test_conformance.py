@@ -357,7 +357,9 @@ def test_digital_level_gives_the_reference_words(level, case_id):
 def test_the_random_cases_cover_what_the_suite_claims():
     """Both integrators of each cell kind, every overflow mode, open / wrapped / replicated
     boundaries, the stencil back end's layouts (accumulator fit and u-increment fit compiled in and
-    out), streamed and register coefficients; and every case moves its words (not vacuous)."""
+    out), streamed and register coefficients, int16 planes with and without the remainders of
+    wider words and planes kept wider (too many wide words); and every case moves its words (not
+    vacuous)."""
     from cnn_array.microarch import space_variant
     from cnn_array.models.stencil import StencilModel
     from templates.program import grid_boundary
@@ -370,14 +372,16 @@ def test_the_random_cases_cover_what_the_suite_claims():
         bnd = grid_boundary(prog.nbr, prog.grid)
         seen |= {prog.integrator, prog.formats.overflow, ("cols", bnd["cols"]), ("rows", bnd["rows"]),
                  ("acc_check", m.layout[2]), ("du_check", m.layout[3]), ("streamed", space_variant(prog)),
-                 ("block_scaled", prog.tap_shift != 0)}
+                 ("block_scaled", prog.tap_shift != 0), ("int16", m.planes.dtype == np.int16),
+                 ("remainders", m.wide[0].size > 0)}
         ref = reference(cid, case(cid).steps)
         start = case(cid).x0.reshape(ref.x.shape[1:])
         assert (ref.x[-1] != start).any(), f"{cid}: no word moved"
     assert {"symplectic_euler", "forward_euler", "chua_yang", "fsr", "saturate", "wrap", "saturate_sym",
             ("cols", "open"), ("cols", "wrap"), ("cols", "replicate"), ("acc_check", True), ("acc_check", False),
             ("du_check", True), ("du_check", False), ("streamed", True), ("streamed", False), ("block_scaled", True),
-            ("block_scaled", False)} <= seen, seen
+            ("block_scaled", False), ("int16", True), ("int16", False), ("remainders", True),
+            ("remainders", False)} <= seen, seen
 
 
 RTL_CASES = ["small-2nd", "block-scaled-2nd", "family-grid", "family-grid-error_feedback", "family-grid-dither",
