@@ -863,11 +863,10 @@ class StencilModel:
 
     def _pack_consts(self) -> tuple:
         """The kernel's constants: int64 parts (a header of _HEAD offsets: the bounds of the
-        _N_PARTS plan, bundle, mask, still-cell and wide-word arrays that follow it, then the bounds of
-        the _N_WORDS parts of the word array), the words (register taps, self and bias planes, the
-        remainders of the wide plane words), the
-        coefficient planes, the self coefficient, the formats (``Datapath.consts``) and the
-        dither seed."""
+        _N_PARTS plan, bundle, mask, still-cell and wide-word arrays that follow it, then the
+        bounds of the _N_WORDS parts of the word array), the words (register taps, self and bias
+        planes, the remainders of the wide plane words), the coefficient planes, the self
+        coefficient, the formats (``Datapath.consts``) and the dither seed."""
         ints = [self.pl_start, self.pl_streamed, self.pl_row, self.pl_q, self.pl_off, self.bn_dst, self.bn_q,
                 self.bn_off, self.bn_row, self.bn_set, self.lay_set, self.live_mask, self.still_k, self.still_start,
                 *self.wide[:5]]
