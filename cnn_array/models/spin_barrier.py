@@ -131,6 +131,25 @@ def _wait(spins: int) -> None:
 
 
 @njit(cache=True)
+def _sleep_while(words, idx, sleepers, value, spin_reads):
+    """Wait while ``words[idx] == value``: ``spin_reads`` reads with ``pause``, then asleep on the
+    futex of ``words[idx]`` (counted in ``words[sleepers]``, so that the writer knows to wake it;
+    the kernel re-checks the word itself), or where there is no futex a yield per read."""
+    spins = 0
+    while _atomic_load(words, idx) == value:
+        if spins < spin_reads:
+            _relax()
+        elif not _FUTEX:
+            _yield()
+        else:
+            _atomic_add(words, sleepers, 1)
+            if _atomic_load(words, idx) == value:
+                _futex(words, idx, _FUTEX_WAIT, value & 0xFFFFFFFF)
+            _atomic_add(words, sleepers, -1)
+        spins += 1
+
+
+@njit(cache=True)
 def rendezvous(sync, threads):
     """True once all ``threads`` threads of the region have arrived; False (for every thread) if
     the rendezvous was abandoned because they did not all arrive within ``PATIENCE`` yields."""
@@ -165,16 +184,7 @@ def barrier(sync, threads, gen):
         if _FUTEX and _atomic_load(sync, _SLEEPERS) > 0:
             _futex(sync, _GEN, _FUTEX_WAKE, threads)
         return gen + 1
-    spins = 0
-    while _atomic_load(sync, _GEN) == gen:
-        if spins < SPINS or not _FUTEX:
-            _wait(spins)
-        else:                                            # sleep until the last to arrive wakes us
-            _atomic_add(sync, _SLEEPERS, 1)
-            if _atomic_load(sync, _GEN) == gen:          # (the kernel re-checks the word itself)
-                _futex(sync, _GEN, _FUTEX_WAIT, gen & 0xFFFFFFFF)
-            _atomic_add(sync, _SLEEPERS, -1)
-        spins += 1
+    _sleep_while(sync, _GEN, _SLEEPERS, gen, SPINS)           # until the last to arrive wakes us
     return gen + 1
 
 
@@ -194,18 +204,7 @@ def post_job(team, a0, a1, a2):
 def wait_job(team, seen, idle_spins):
     """A team worker's wait for the job after job number ``seen``: ``idle_spins`` reads with
     ``pause``, then asleep on the futex until ``post_job``; returns the job's arguments."""
-    spins = 0
-    while _atomic_load(team, _JOB) == seen:
-        if spins < idle_spins:
-            _relax()
-        elif not _FUTEX:
-            _yield()
-        else:
-            _atomic_add(team, _JOB_SLEEPERS, 1)
-            if _atomic_load(team, _JOB) == seen:
-                _futex(team, _JOB, _FUTEX_WAIT, seen & 0xFFFFFFFF)
-            _atomic_add(team, _JOB_SLEEPERS, -1)
-        spins += 1
+    _sleep_while(team, _JOB, _JOB_SLEEPERS, seen, idle_spins)
     return _atomic_load(team, _ARGS), _atomic_load(team, _ARGS + 1), _atomic_load(team, _ARGS + 2)
 
 

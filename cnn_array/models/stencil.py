@@ -814,7 +814,8 @@ class StencilModel:
         self.live_mask = np.where(live, -1, 0).astype(np.int64)    # all ones for a live cell, 0 fixed or halo
         # cells whose words a step leaves alone (fixed cells, halo columns), by block
         self.still_k = np.flatnonzero(~live).astype(np.int64)
-        bounds = np.minimum(self.span[0] + self.block * np.arange(-(-span // self.block) + 1), self.span[1])
+        n_blocks = -(-span // self.block)
+        bounds = np.minimum(self.span[0] + self.block * np.arange(n_blocks + 1), self.span[1])
         self.still_start = np.searchsorted(self.still_k, bounds).astype(np.int64)
         # the wide words' remainders, by block: (compute index, destination and source layer,
         # source offset, start per block; remainder words)
@@ -840,7 +841,6 @@ class StencilModel:
         self._geom = (self.shape, self.block, self.span[0], self.span[1], self.rrule, self.crule, *self.rows_run,
                       threads)
         self._consts = self._pack_consts()
-        n_blocks = -(-span // self.block) if span > 0 else 0
         self._bufs = (self._xs, self._ws, self._ev_flat, self._es, np.zeros(SYNC_WORDS, np.int64),
                       np.zeros(max(n_blocks, 1), np.int64))        # (events per block of a step)
         # the team argument of a call on the calling thread alone; the held split tick's team of
@@ -1086,7 +1086,7 @@ class StencilModel:
                               "within about 0.1 s, so the call ran on one thread (same words); pass "
                               "threads='one' (parallel=False) to skip the split kernel", RuntimeWarning, stacklevel=3)
                 self._warned_abandoned = True
-            out = self._runs[0](steps, *args, self._solo)
+            out = self._run(0, steps, args, held)
         return out
 
     def _run(self, k: int, steps: int, args: tuple, held: bool) -> tuple:

@@ -47,8 +47,8 @@ class Team:
         self.size = int(size)
         self.words = np.zeros(TEAM_WORDS, np.int64)
         self.pid = os.getpid()
-        self.master = (0, self.size, self.words, int(idle_spins))
-        threads = [threading.Thread(target=kernel, args=(0, *args, (r, self.size, self.words, int(idle_spins))),
+        self.master = (0, self.size, self.words, idle_spins)
+        threads = [threading.Thread(target=kernel, args=(0, *args, (r, self.size, self.words, idle_spins)),
                                     daemon=True, name=f"cnnchip-stencil-worker-{r}") for r in range(1, self.size)]
         for t in threads:
             t.start()
