@@ -181,7 +181,7 @@ def run(quick: bool = False) -> Results:
         res.add(f"call_overhead_s.{key}", t_call, "s", "advance() set-up and tear-down, not in step_s")
         res.add(f"scipy_sparse_step_s.{key}", t_sp, "s", f"float64 CSR, {nnz} nnz")
         res.add(f"speedup_vs_scipy_sparse.{key}", t_sp / t_ours, "x", "target >= 10 at 128x128x3")
-        res.add(f"bytes_per_step.{key}", traffic, "B", f"planes {m.planes.dtype}, state float64")
+        res.add(f"bytes_per_step.{key}", traffic, "B", f"planes {m.planes.dtype}, state {m.state_dtype}")
         res.add(f"bandwidth_Bps.{key}", bw, "B/s", f"copy over the same working set, {threads} thread(s)")
         res.add(f"fraction_of_limit.{key}", roof / t_ours, "", "roofline time / step time (target >= 0.5 at 128x128x3)")
         res.add(f"cell_updates_per_s.{key}", prog.n_cells * prog.n_layers / t_ours, "1/s")

@@ -50,10 +50,10 @@ from cnn_array.scene import names as scene_names
 from cnn_array.models.exact import equilibrium
 from cnn_array.models.stencil import StencilModel
 from cnn_array.stability import omega_max, stable_step, step_stability
-from fixedpoint import to_float
+from fixedpoint import Format, to_float
 from templates.material import Material
 from templates.nets import Net, plane
-from templates.program import program
+from templates.program import ChipFormats, program
 from templates.template import assemble
 from tests.randprog import (random_deformation, random_first_order, random_formats, random_microarch, random_net_program,
                             random_state)
@@ -142,6 +142,18 @@ def _small() -> Case:
     x0, w0 = random_state(rng, prog)
     return Case("small-2nd", program_problem(prog, _chip(prog, ma, "small"), loads, "small-2nd"), 30, loads, x0, w0)
 
+
+def _wide_state() -> Case:
+    """A random net whose state and velocity words (36 and 38 bits) do not fit 32 bits, so the
+    stencil model keeps its padded state in the kernel's own words rather than int32."""
+    rng = np.random.default_rng(102)
+    fm = ChipFormats("wide-state", Format(36, 31), Format(16, 14), 60, Format(38, 34))
+    prog = random_net_program(rng, 5, 6, fm, "symplectic_euler")
+    ma = random_microarch(rng, prog.grid[1])
+    loads = _random_loads(rng, prog)
+    x0, w0 = random_state(rng, prog)
+    name = "random-2nd-wide-state"
+    return Case(name, program_problem(prog, _chip(prog, ma, name), loads, name), 30, loads, x0, w0)
 
 def _block_scaled() -> Case:
     """A 4 x 5 x 3 plane on falcon-fpga with block-scaled taps (tap_scaling auto) at a twentieth of
@@ -235,6 +247,7 @@ CASES = {
     **{f"random-2nd-{s}-{k}": (lambda s=s, k=k: _seed_cases(s)[k]) for s in DEFORMATION_SEEDS for k in range(NETS_PER_SEED)},
     **{f"random-1st-{s}-{b}": functools.partial(_random_first, s, b)
        for s in FIRST_ORDER_SEEDS for b in ("fixed", "zeroflux", "periodic")},
+    "random-2nd-wide-state": _wide_state,
     "small-2nd": _small,
     "block-scaled-2nd": _block_scaled,
     "family-grid": _family_grid,
@@ -358,7 +371,8 @@ def test_the_random_cases_cover_what_the_suite_claims():
     """Both integrators of each cell kind, every overflow mode, open / wrapped / replicated
     boundaries, the stencil back end's layouts (accumulator fit and u-increment fit compiled in and
     out), streamed and register coefficients, int16 planes with and without the remainders of
-    wider words and planes kept wider (too many wide words); and every case moves its words (not
+    wider words and planes kept wider (too many wide words), int32 state buffers and the kernel's
+    wider words (a state or velocity word beyond 32 bits); and every case moves its words (not
     vacuous)."""
     from cnn_array.microarch import space_variant
     from cnn_array.models.stencil import StencilModel
@@ -373,7 +387,7 @@ def test_the_random_cases_cover_what_the_suite_claims():
         seen |= {prog.integrator, prog.formats.overflow, ("cols", bnd["cols"]), ("rows", bnd["rows"]),
                  ("acc_check", m.layout[2]), ("du_check", m.layout[3]), ("streamed", space_variant(prog)),
                  ("block_scaled", prog.tap_shift != 0), ("int16", m.planes.dtype == np.int16),
-                 ("remainders", m.wide[0].size > 0)}
+                 ("remainders", m.wide[0].size > 0), ("int32 state", m.state_dtype == np.int32)}
         ref = reference(cid, case(cid).steps)
         start = case(cid).x0.reshape(ref.x.shape[1:])
         assert (ref.x[-1] != start).any(), f"{cid}: no word moved"
@@ -381,7 +395,7 @@ def test_the_random_cases_cover_what_the_suite_claims():
             ("cols", "open"), ("cols", "wrap"), ("cols", "replicate"), ("acc_check", True), ("acc_check", False),
             ("du_check", True), ("du_check", False), ("streamed", True), ("streamed", False), ("block_scaled", True),
             ("block_scaled", False), ("int16", True), ("int16", False), ("remainders", True),
-            ("remainders", False)} <= seen, seen
+            ("remainders", False), ("int32 state", True), ("int32 state", False)} <= seen, seen
 
 
 RTL_CASES = ["small-2nd", "block-scaled-2nd", "family-grid", "family-grid-error_feedback", "family-grid-dither",

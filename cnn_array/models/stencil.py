@@ -573,7 +573,7 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
                                     evb[t] += e
                                     blk_ev += e
                                 for t in range(n):
-                                    nx, e = _cell_x(word(xp[t]), wnp[t] if kind == KIND_SYMPLECTIC else word(wp[t]), modes,
+                                    nx, e = _cell_x(word(xp[t]), word(wnp[t]) if kind == KIND_SYMPLECTIC else word(wp[t]), modes,
                                                     c, du_check)
                                     xnp[t] = nx
                                     e &= lm[t]
@@ -586,7 +586,7 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
                                     wnp[t] = nw
                                     flagged += e
                                 for t in range(n):
-                                    nx, e = _cell_x(word(xp[t]), wnp[t] if kind == KIND_SYMPLECTIC else word(wp[t]), modes,
+                                    nx, e = _cell_x(word(xp[t]), word(wnp[t]) if kind == KIND_SYMPLECTIC else word(wp[t]), modes,
                                                     c, du_check)
                                     xnp[t] = nx
                                     flagged += e
@@ -710,7 +710,8 @@ class StencilModel:
     with more than one numba thread), ``choice`` (by default on such nets: the
     ``kernel_choice.KernelChoice`` that times the calls and runs the faster of the one-thread and
     the split kernel; None when ``parallel`` was given), ``rows_run`` (the grid rows a step
-    computes: whole fixed rows at either end are left out). A held tick split over the cores
+    computes: whole fixed rows at either end are left out), ``state_dtype`` (the padded state
+    buffers' words: int32 when every state and velocity word fits 32 bits). A held tick split over the cores
     (``advance_held``) runs on the model's team of threads (``cnn_array.models.team``, started at
     the first such tick): the caller and workers that wait in the kernel between ticks.
 
@@ -822,9 +823,13 @@ class StencilModel:
         tap = np.array([(t[0], t[2], t[3]) for t in streamed], np.int64).reshape(-1, 3)[wide_r]
         self.wide = (wide_k, tap[:, 0].copy(), tap[:, 1].copy(), tap[:, 2].copy(),
                      np.searchsorted(wide_k, bounds).astype(np.int64), wide_rest.astype(word))
-        # padded state words of two steps (advance), one flat array per layer
-        self._xs = np.zeros((2, L, (R + 2) * P), word)
-        self._ws = np.zeros((2, L, (R + 2) * P), word)
+        # padded state words of two steps (advance), one flat array per layer: int32 when every
+        # state and velocity word fits 32 bits (half the state traffic: at 100 x 100 a thread's
+        # half of the net then nearly fits its L2, docs/performance.md), else the kernel's words
+        sw = np.int32 if self.dp.narrow else word
+        self.state_dtype = np.dtype(sw)
+        self._xs = np.zeros((2, L, (R + 2) * P), sw)
+        self._ws = np.zeros((2, L, (R + 2) * P), sw)
         self._ev_flat = np.zeros(M, np.int64)                # events per cell of the compute range
         # error-feedback remainders of two steps (noise-shaped programs), padded like the state
         self._es = np.zeros((2, 2, L, (R + 2) * P) if self.dp.shaped else (2, 2, 1, 1), word)
@@ -908,14 +913,15 @@ class StencilModel:
 
     def bytes_per_step(self) -> int:
         """Bytes a step streams over its compute range: the coefficient planes, per-cell self and
-        bias words, the state read and written (x, and w for second-order cells), padded layout."""
+        bias words, the state read and written (x, and w for second-order cells; ``state_dtype``),
+        padded layout."""
         L, S = self.prog.n_layers, self.span[1] - self.span[0]
         words = self.planes.itemsize * (9 * len(self.bn_dst) + int(self.pl_streamed.sum())) * S
         words += self.wide[0].size * (8 * 5 + 8)          # the wide words' remainders and their indices
         per_cell = (self.self_plane.itemsize if self.layout[0] else 0) + (self.bias.itemsize if self.layout[1] else 0)
         words += L * S * per_cell
         state = 2 if self.prog.kind == "second_order" else 1
-        return words + 2 * state * L * S * 8
+        return words + 2 * state * L * S * self._xs.itemsize
 
     def macs_per_step(self) -> int:
         """Multiply-accumulates a step needs: every tap of every live cell, plus its self term
