@@ -7,6 +7,8 @@ was built for must still return the one-thread kernel's words, with a warning.
 """
 from __future__ import annotations
 
+import os
+import sys
 import time
 
 import numba
@@ -14,7 +16,7 @@ import numpy as np
 import pytest
 from numba import njit, prange
 
-from cnn_array.models.spin_barrier import SYNC_WORDS, barrier, rendezvous
+from cnn_array.models.spin_barrier import CPU_SLOTS, SYNC_WORDS, barrier, rendezvous
 from cnn_array.models.stencil import StencilModel
 from tests.randprog import random_state
 from tests.test_stencil import _large
@@ -41,7 +43,7 @@ def _ring(sync, a, steps, threads, lag=0):
                 junk[tid] += z
             for i in range(tid * n // threads, (tid + 1) * n // threads):
                 a[1 - cur, i] = a[cur, i] + a[cur, (i + 1) % n]
-            gen = barrier(sync, threads, gen)
+            gen = barrier(sync, threads, gen, tid)
     return entered.sum()
 
 
@@ -74,6 +76,35 @@ def test_waiters_that_sleep_on_the_futex_are_woken_every_step():
     assert _ring(np.zeros(SYNC_WORDS, np.int64), a, 200, threads, 300_000) == threads
     assert np.array_equal(a[200 & 1], want) and time.perf_counter() - t0 < 60
 
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or numba.get_num_threads() < 2 or len(os.sched_getaffinity(0)) < 2,
+                    reason="needs Linux and two numba threads on two CPUs")
+def test_threads_put_on_one_cpu_see_it_and_still_step_in_lockstep():
+    """Every thread of the process pinned to one CPU (what the scheduler does to the region's
+    threads when a neighbour holds the other CPU): the barrier records that CPU for each thread,
+    so a waiter sleeps at once instead of spinning out its peer's time, and the words stay right."""
+    threads = min(numba.get_num_threads(), CPU_SLOTS)
+    a = np.zeros((2, 61), np.int64)
+    a[0] = np.random.default_rng(5).integers(-5, 5, 61)
+    want = _ring_numpy(a.copy(), 300)
+    _ring(np.zeros(SYNC_WORDS, np.int64), a.copy(), 10, threads)          # (the region's threads exist)
+    tasks = [int(t) for t in os.listdir("/proc/self/task")]
+    old = {t: os.sched_getaffinity(t) for t in tasks}
+    cpu = min(old[tasks[0]])
+    try:
+        for t in tasks:
+            os.sched_setaffinity(t, {cpu})
+        sync = np.zeros(SYNC_WORDS, np.int64)
+        assert _ring(sync, a, 300, threads) == threads
+    finally:
+        for t, mask in old.items():
+            try:
+                os.sched_setaffinity(t, mask)
+            except OSError:                      # (a thread that has exited)
+                pass
+    assert np.array_equal(a[300 & 1], want)
+    assert (sync[SYNC_WORDS - CPU_SLOTS:SYNC_WORDS - CPU_SLOTS + threads] == cpu + 1).all()
 
 def test_more_iterations_than_threads_abandon_instead_of_deadlocking():
     threads = numba.get_num_threads()

@@ -6,8 +6,12 @@ per chip step pays the region's start and end on every step, and on a virtual ho
 wake a thread whose vCPU has gone idle (docs/performance.md, "One parallel region per call").
 The persistent split kernel instead opens one region per call, ``for tid in prange(threads)``,
 and its threads meet between steps here: they spin on a shared counter (``pause`` between reads)
-and, after ``SPINS`` reads, sleep on it (a Linux futex, as libgomp's own barrier does), so a thread
-waiting on a descheduled peer does not hold a core another process needs. Sleeping rather than
+and, after ``BARRIER_SPINS`` reads (about 1 ms), sleep on it (a Linux futex, as libgomp's own
+barrier does), so a thread waiting on a descheduled peer does not hold a core another process
+needs for long. A waiter whose peer last ran on the waiter's own CPU sleeps at once instead: with
+a neighbour on the other CPU the scheduler can put two of the region's threads on one CPU, and a
+waiter that spun 2000 reads (66 us) at each of the 80 barriers of a 40-step call made the 256 x
+256 EDGE call 7.5-9 ms instead of 1.5 ms (docs/performance.md, "Two threads on one CPU"). Sleeping rather than
 yielding matters there: the scheduler lets a woken thread preempt a CPU-bound neighbour at once,
 while a thread that yields waits out the neighbour's time slice (measured: the 128 x 128 x 3 step
 beside a CPU-bound process 2.7x its quiet time with yields, docs/performance.md).
@@ -19,8 +23,9 @@ runs no step and reports it, and the model reruns it on one thread.
 
 ``sync`` is an int64 array of ``SYNC_WORDS`` words, zeroed before the region: word 0 counts the
 arrivals at the rendezvous (-1: abandoned), word 8 the arrivals at the current barrier, word 16
-the barriers completed (its low 32 bits are the futex word), word 20 the threads asleep on it
-(each group on a cache line of its own).
+the barriers completed (its low 32 bits are the futex word), word 20 the threads asleep on it,
+words 24-31 the CPU (plus 1) each of threads 0-7 last arrived at a barrier on (each group on a
+cache line of its own).
 """
 from __future__ import annotations
 
@@ -35,13 +40,15 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["IDLE_S", "PATIENCE", "SPINS", "SYNC_WORDS", "TEAM_WORDS", "barrier", "job_done", "post_job", "reads_per_s",
+__all__ = ["BARRIER_SPINS", "IDLE_S", "PATIENCE", "SPINS", "SYNC_WORDS", "TEAM_WORDS", "barrier", "job_done", "post_job", "reads_per_s",
            "rendezvous", "wait_done", "wait_job"]
 
-SYNC_WORDS = 24
-SPINS = 2000             # reads with ``pause`` before a waiting thread sleeps (~10-50 us)
+SYNC_WORDS = 32
+SPINS = 2000             # reads with ``pause`` before a rendezvous waiter yields (~10-70 us)
+BARRIER_SPINS = 30_000   # ... before a barrier waiter whose peers run on other CPUs sleeps (~0.3-1 ms)
 PATIENCE = 200_000       # yields before the rendezvous is abandoned
-_ARRIVED, _COUNT, _GEN, _SLEEPERS = 0, 8, 16, 20
+_ARRIVED, _COUNT, _GEN, _SLEEPERS, _CPUS = 0, 8, 16, 20, 24
+CPU_SLOTS = SYNC_WORDS - _CPUS     # threads 0 .. 7 of a region record the CPU they last arrived on
 # a persistent team's job words (``post_job``): the job counter (its low 32 bits are the futex
 # word), the workers asleep on it, the job's three arguments, the jobs the workers have finished
 TEAM_WORDS = 24
@@ -110,6 +117,15 @@ def _yield(typingctx):
 
 
 @intrinsic
+def _getcpu(typingctx):
+    """``sched_getcpu()``: the CPU the calling thread runs on now (glibc reads it from rseq)."""
+    def codegen(context, builder, sig, args):
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.IntType(32), []), "sched_getcpu")
+        return builder.sext(builder.call(fn, []), ir.IntType(64))
+    return types.int64(), codegen
+
+
+@intrinsic
 def _futex(typingctx, arr, idx, op, val):
     """``syscall(SYS_futex, &arr[idx], op, val, NULL)`` on the low 32 bits of ``arr[idx]``."""
     def codegen(context, builder, sig, args):
@@ -173,18 +189,33 @@ def rendezvous(sync, threads):
 
 
 @njit(cache=True)
-def barrier(sync, threads, gen):
+def barrier(sync, threads, gen, me):
     """Wait until all ``threads`` threads have called this for barrier number ``gen`` (0, 1, ...);
-    returns ``gen + 1``. Writes before the barrier are seen by every thread after it."""
+    returns ``gen + 1``; ``me`` is the calling thread's index (0 .. threads - 1). Writes before the
+    barrier are seen by every thread after it.
+
+    A waiter spins ``BARRIER_SPINS`` reads before it sleeps, unless a peer last arrived on the
+    waiter's own CPU (``sched_getcpu``, recorded per thread in ``sync``): the scheduler has put two
+    of the region's threads on one CPU (it does so when a neighbour runs on the other), and a
+    spin there only keeps the peer from running, so the waiter sleeps at once. Spinning on its
+    own CPU, a waiter keeps it against a low-priority neighbour that a sleep would let in."""
     if threads == 1:
         return gen + 1
+    cpu = _getcpu() + 1                                  # (0: not recorded yet)
+    me = np.int64(me)
+    if me < CPU_SLOTS:
+        sync[_CPUS + me] = cpu
     if _atomic_add(sync, _COUNT, 1) == threads - 1:      # the last to arrive opens it
         _atomic_add(sync, _COUNT, -threads)
         _atomic_add(sync, _GEN, 1)
         if _FUTEX and _atomic_load(sync, _SLEEPERS) > 0:
             _futex(sync, _GEN, _FUTEX_WAKE, threads)
         return gen + 1
-    _sleep_while(sync, _GEN, _SLEEPERS, gen, SPINS)           # until the last to arrive wakes us
+    spin = BARRIER_SPINS
+    for j in range(min(threads, CPU_SLOTS)):
+        if j != me and sync[_CPUS + j] == cpu:
+            spin = 0
+    _sleep_while(sync, _GEN, _SLEEPERS, gen, spin)            # until the last to arrive wakes us
     return gen + 1
 
 

@@ -623,7 +623,7 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
                                     evb[t] += e
                                     blk_ev += e
                         ev_blk[b] = blk_ev
-                    gen = barrier(sync, nt, gen)
+                    gen = barrier(sync, nt, gen, me)
                     if me == 0:                     # the step's serial part, between two barriers
                         _fill_halo(xn, R2 - 2, P - 2, rrule, crule)
                         n_ev = 0
@@ -638,7 +638,7 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
                                     for t in range(trace_k.size):
                                         trace_u[row, p, t] = np.int64(xn[p, trace_k[t]])
                                         trace_w[row, p, t] = np.int64(wt[p, trace_k[t]])
-                    gen = barrier(sync, nt, gen)
+                    gen = barrier(sync, nt, gen, me)
                 if not worker:
                     break
                 job_done(team_words)          # (its writes are in: the step's last barrier)
