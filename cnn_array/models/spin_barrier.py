@@ -56,7 +56,8 @@ IDLE_S = 1e-3            # a team worker waits this long for the next job, spinn
 _JOB, _JOB_SLEEPERS, _ARGS, _DONE = 0, 4, 8, 16
 # Linux x86-64: the futex system call, private wait and wake (the futex word: 32 bits, little endian)
 _SYS_FUTEX, _FUTEX_WAIT, _FUTEX_WAKE = 202, 128, 129
-_FUTEX = platform.system() == "Linux" and platform.machine().lower() in ("x86_64", "amd64")
+_LINUX = platform.system() == "Linux"
+_FUTEX = _LINUX and platform.machine().lower() in ("x86_64", "amd64")
 # LLVM's spin-wait hint for this machine (none elsewhere: the loop then just re-reads)
 _HINT = {"x86_64": "llvm.x86.sse2.pause", "amd64": "llvm.x86.sse2.pause"}.get(platform.machine().lower(), "")
 
@@ -118,8 +119,11 @@ def _yield(typingctx):
 
 @intrinsic
 def _getcpu(typingctx):
-    """``sched_getcpu()``: the CPU the calling thread runs on now (glibc reads it from rseq)."""
+    """``sched_getcpu()``: the CPU the calling thread runs on now (glibc reads it from rseq); -1
+    where it is unknown (an error, or a system without the call)."""
     def codegen(context, builder, sig, args):
+        if not _LINUX:
+            return ir.Constant(ir.IntType(64), -1)
         fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(ir.IntType(32), []), "sched_getcpu")
         return builder.sext(builder.call(fn, []), ir.IntType(64))
     return types.int64(), codegen
@@ -201,7 +205,7 @@ def barrier(sync, threads, gen, me):
     own CPU, a waiter keeps it against a low-priority neighbour that a sleep would let in."""
     if threads == 1:
         return gen + 1
-    cpu = _getcpu() + 1                                  # (0: not recorded yet)
+    cpu = _getcpu() + 1                                  # (0: not recorded yet, or unknown)
     me = np.int64(me)
     if me < CPU_SLOTS:
         sync[_CPUS + me] = cpu
@@ -212,7 +216,7 @@ def barrier(sync, threads, gen, me):
             _futex(sync, _GEN, _FUTEX_WAKE, threads)
         return gen + 1
     spin = BARRIER_SPINS
-    for j in range(min(threads, CPU_SLOTS)):
+    for j in range(min(threads, CPU_SLOTS) if cpu > 0 else 0):
         if j != me and sync[_CPUS + j] == cpu:
             spin = 0
     _sleep_while(sync, _GEN, _SLEEPERS, gen, spin)            # until the last to arrive wakes us
