@@ -155,6 +155,7 @@ def _wide_state() -> Case:
     name = "random-2nd-wide-state"
     return Case(name, program_problem(prog, _chip(prog, ma, name), loads, name), 30, loads, x0, w0)
 
+
 def _block_scaled() -> Case:
     """A 4 x 5 x 3 plane on falcon-fpga with block-scaled taps (tap_scaling auto) at a twentieth of
     the stable step, where the taps get their own binary point (tap_shift > 0); P = 2, K = 3."""

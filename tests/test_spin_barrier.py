@@ -77,7 +77,6 @@ def test_waiters_that_sleep_on_the_futex_are_woken_every_step():
     assert np.array_equal(a[200 & 1], want) and time.perf_counter() - t0 < 60
 
 
-
 @pytest.mark.skipif(not sys.platform.startswith("linux") or numba.get_num_threads() < 2 or len(os.sched_getaffinity(0)) < 2,
                     reason="needs Linux and two numba threads on two CPUs")
 def test_threads_put_on_one_cpu_see_it_and_still_step_in_lockstep():
@@ -105,6 +104,7 @@ def test_threads_put_on_one_cpu_see_it_and_still_step_in_lockstep():
                 pass
     assert np.array_equal(a[300 & 1], want)
     assert (sync[SYNC_WORDS - CPU_SLOTS:SYNC_WORDS - CPU_SLOTS + threads] == cpu + 1).all()
+
 
 def test_more_iterations_than_threads_abandon_instead_of_deadlocking():
     threads = numba.get_num_threads()

@@ -206,7 +206,7 @@ def barrier(sync, threads, gen, me):
     if threads == 1:
         return gen + 1
     cpu = _getcpu() + 1                                  # (0: not recorded yet, or unknown)
-    me = np.int64(me)
+    me = np.int64(me)                                    # (a slot index whatever type the caller's index has)
     if me < CPU_SLOTS:
         sync[_CPUS + me] = cpu
     if _atomic_add(sync, _COUNT, 1) == threads - 1:      # the last to arrive opens it

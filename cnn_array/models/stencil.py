@@ -271,7 +271,8 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
     float64 words (exact under the bound the caller checked) or int64 words. ``layout`` = (per-cell
     self coefficients, a bias plane, accumulator fit needed, fit of the u increment needed) removes
     branches and work a program does not need; ``narrow``: every state and velocity word fits 32
-    bits (int32 conversions in pack and unpack). The word formats (shifts, ranges, widths) and the
+    bits (int32 conversions in pack and unpack; the caller passes int32 state buffers then,
+    ``StencilModel.state_dtype``). The word formats (shifts, ranges, widths) and the
     dither seed are run-time values (``Datapath.consts`` in the kernel's constants): every word
     length of a study runs the same compiled loop (the format helpers' powers of two are shifts that
     hoist out of the loops, ``fixedpoint.kernels_f64.pow2``; the values held in registers cost the
