@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 import time
 
 import numba
@@ -16,7 +17,8 @@ import numpy as np
 import pytest
 from numba import njit, prange
 
-from cnn_array.models.spin_barrier import CPU_SLOTS, SYNC_WORDS, barrier, rendezvous
+from cnn_array.models.spin_barrier import (_JOB_SLEEPERS, _MASTER_CPU, CPU_SLOTS, SYNC_WORDS, TEAM_WORDS, barrier,
+                                          job_done, post_job, reads_per_s, rendezvous, wait_done, wait_job)
 from cnn_array.models.stencil import StencilModel
 from tests.randprog import random_state
 from tests.test_stencil import _large
@@ -137,3 +139,42 @@ def test_split_kernel_with_fewer_threads_than_built_falls_back_with_the_same_wor
     one.advance(b, 3)
     assert np.array_equal(a.x, b.x) and np.array_equal(a.w, b.w)
     assert np.array_equal(a.events_per_cell, b.events_per_cell) and a.steps == b.steps
+
+
+@njit(nogil=True, cache=True)
+def _job_loop(team, idle_spins):
+    """A team worker's loop: every job until one of -1 steps; returns the jobs it ran."""
+    seen = 0
+    while True:
+        steps = wait_job(team, seen, idle_spins)[0]
+        seen += 1
+        if steps < 0:
+            return seen - 1
+        job_done(team)
+
+
+def test_a_worker_on_its_master_s_cpu_sleeps_at_once():
+    """Master and worker pinned to one CPU: after the job the worker would spin ``idle_spins``
+    reads (here about ten seconds' worth) before it sleeps; it sees the master's CPU in the job
+    words and sleeps at once instead, so the master gets the CPU back."""
+    team = np.zeros(TEAM_WORDS, np.int64)
+    me = threading.get_native_id()
+    old = os.sched_getaffinity(me)
+    cpu = min(old)
+    spins = int(10 * reads_per_s())
+    try:
+        os.sched_setaffinity(me, {cpu})
+        worker = threading.Thread(target=_job_loop, args=(team, spins), daemon=True)
+        worker.start()                                   # (on the master's CPU: it inherits the mask)
+        post_job(team, 0, 0, 0)
+        wait_done(team, 1)
+        deadline = time.monotonic() + 5.0
+        while team[_JOB_SLEEPERS] == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        asleep = team[_JOB_SLEEPERS] == 1
+        post_job(team, -1, 0, 0)
+        worker.join(timeout=15.0)
+    finally:
+        os.sched_setaffinity(me, old)
+    assert team[_MASTER_CPU] == cpu + 1
+    assert asleep, "the worker on its master's CPU was still spinning after 5 s"

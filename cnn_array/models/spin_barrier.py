@@ -50,10 +50,11 @@ PATIENCE = 200_000       # yields before the rendezvous is abandoned
 _ARRIVED, _COUNT, _GEN, _SLEEPERS, _CPUS = 0, 8, 16, 20, 24
 CPU_SLOTS = SYNC_WORDS - _CPUS     # threads 0 .. 7 of a region record the CPU they last arrived on
 # a persistent team's job words (``post_job``): the job counter (its low 32 bits are the futex
-# word), the workers asleep on it, the job's three arguments, the jobs the workers have finished
+# word), the workers asleep on it, the job's three arguments and the CPU (plus 1) the master
+# posted it from, the jobs the workers have finished
 TEAM_WORDS = 24
 IDLE_S = 1e-3            # a team worker waits this long for the next job, spinning, before it sleeps
-_JOB, _JOB_SLEEPERS, _ARGS, _DONE = 0, 4, 8, 16
+_JOB, _JOB_SLEEPERS, _ARGS, _MASTER_CPU, _DONE = 0, 4, 8, 11, 16
 # Linux x86-64: the futex system call, private wait and wake (the futex word: 32 bits, little endian)
 _SYS_FUTEX, _FUTEX_WAIT, _FUTEX_WAKE = 202, 128, 129
 _LINUX = platform.system() == "Linux"
@@ -226,10 +227,12 @@ def barrier(sync, threads, gen, me):
 @njit(cache=True)
 def post_job(team, a0, a1, a2):
     """Give a persistent team's workers their next job, arguments (a0, a1, a2) (a0 < 0: stop),
-    waking the workers that sleep on it. Call only once the last job is done (``wait_done``)."""
+    waking the workers that sleep on it. Call only once the last job is done (``wait_done``).
+    Records the CPU the master runs on (``wait_job``)."""
     team[_ARGS] = a0
     team[_ARGS + 1] = a1
     team[_ARGS + 2] = a2
+    team[_MASTER_CPU] = _getcpu() + 1
     _atomic_add(team, _JOB, 1)                           # (seq_cst: the arguments are seen first)
     if _FUTEX and _atomic_load(team, _JOB_SLEEPERS) > 0:
         _futex(team, _JOB, _FUTEX_WAKE, 1 << 30)
@@ -238,8 +241,13 @@ def post_job(team, a0, a1, a2):
 @njit(cache=True)
 def wait_job(team, seen, idle_spins):
     """A team worker's wait for the job after job number ``seen``: ``idle_spins`` reads with
-    ``pause``, then asleep on the futex until ``post_job``; returns the job's arguments."""
-    _sleep_while(team, _JOB, _JOB_SLEEPERS, seen, idle_spins)
+    ``pause``, then asleep on the futex until ``post_job``; returns the job's arguments.
+
+    A worker on the CPU its master posted the last job from sleeps at once, as ``barrier``'s
+    waiters do: its spin would only keep the master (the haptic loop's thread) from running."""
+    cpu = _getcpu() + 1
+    spins = 0 if cpu > 0 and _atomic_load(team, _MASTER_CPU) == cpu else idle_spins
+    _sleep_while(team, _JOB, _JOB_SLEEPERS, seen, spins)
     return _atomic_load(team, _ARGS), _atomic_load(team, _ARGS + 1), _atomic_load(team, _ARGS + 2)
 
 

@@ -15,7 +15,8 @@ again. The master is the thread that calls the model: it passes ``master`` as th
 argument, and the kernel posts the steps to the workers (``post_job``) once the last job is done
 (``wait_done``). A worker that spun a whole tick's gap competes with a CPU-bound neighbour for its
 core; on a busy machine the model's kernel choice moves the tick to one thread and the worker
-sleeps.
+sleeps. A worker the scheduler put on its master's CPU sleeps at once (``wait_job``): its spin
+would only keep the master from running.
 
 The workers stop when the team is collected (its model gone) or at exit: a job of -1 steps. A
 forked child has none of its parent's threads, so a team belongs to the process that made it
