@@ -49,15 +49,15 @@ __all__ = ["HELPER_FILES", "helpers_digest", "install"]
 _PATCHED = "_cnnchip_patched"     # marks a numba class this module has patched (each patch once)
 _ROOT = Path(__file__).resolve().parents[1]
 # kernels that may compile helpers in (haptics and bench kernels call none, and may be decorated
-# before fixedpoint is imported; so may cnn_array/halo.py's and cnn_array/models/spin_barrier.py's,
-# which call none either)
+# before fixedpoint is imported; so may cnn_array/halo.py's, cnn_array/models/spin_barrier.py's and
+# cnn_array/models/dot16.py's, which call none either)
 _STAMPED_DIRS = ("fixedpoint", "templates", "cnn_array", "tests")
-_SELF_CONTAINED = ("cnn_array/halo.py", "cnn_array/models/spin_barrier.py")
+_SELF_CONTAINED = ("cnn_array/halo.py", "cnn_array/models/spin_barrier.py", "cnn_array/models/dot16.py")
 #: files whose numba functions or constants other files' kernels compile in (relative to the
 #: project root): the helpers and the mode, kind and tap codes
 HELPER_FILES = ("fixedpoint/kernels.py", "fixedpoint/kernels_f64.py", "fixedpoint/modes.py", "cnn_array/halo.py",
                 "cnn_array/models/fixed.py", "templates/datapath.py", "cnn_array/cycle/schedule.py",
-                "cnn_array/models/spin_barrier.py")
+                "cnn_array/models/spin_barrier.py", "cnn_array/models/dot16.py")
 
 
 @functools.cache

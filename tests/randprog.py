@@ -48,11 +48,13 @@ def random_formats(rng: np.random.Generator, modes: tuple[str, str, str]) -> Chi
                        acc_overflow=a, tap_scaling="auto" if sb % 2 == 0 else "none")   # no extra draw
 
 
-def random_deformation(rng: np.random.Generator, rows: int, cols: int, layers: int = 3) -> Program:
-    """A second-order program on a rows x cols grid net (plane or ellipsoid), step 0.3-0.9 of stable."""
+def random_deformation(rng: np.random.Generator, rows: int, cols: int, layers: int = 3,
+                       ellipsoid_net: bool = False) -> Program:
+    """A second-order program on a rows x cols grid net (plane or ellipsoid; ``ellipsoid_net``: an
+    ellipsoid, whose curved cells couple all three layers), step 0.3-0.9 of stable."""
     integ = str(rng.choice(["symplectic_euler", "forward_euler"]))
     modes = MODES[integ][int(rng.integers(len(MODES[integ])))]
-    t, h = _random_template(rng, rows, cols, layers, integ)
+    t, h = _random_template(rng, rows, cols, layers, integ, ellipsoid_net)
     return program(t, random_formats(rng, modes), h, integ, u_max=1e-3, f_max=0.2)
 
 
@@ -64,9 +66,9 @@ def random_net_program(rng: np.random.Generator, rows: int, cols: int, chip: Chi
 
 
 def _random_template(rng: np.random.Generator, rows: int, cols: int, layers: int,
-                     integ: str) -> tuple[Template, float]:
+                     integ: str, ellipsoid_net: bool = False) -> tuple[Template, float]:
     """(template, step h in s): a plane (open) or ellipsoid (wrapped columns), up to a third of it fixed."""
-    if rng.random() < 0.5 and layers == 3:
+    if ellipsoid_net or (rng.random() < 0.5 and layers == 3):
         net = ellipsoid(rows, cols)
     else:
         net = plane(rows, cols, (0.05, 0.04), jitter=float(rng.uniform(0, 0.2)), seed=int(rng.integers(99)),

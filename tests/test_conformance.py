@@ -373,9 +373,10 @@ def test_the_random_cases_cover_what_the_suite_claims():
     boundaries, the stencil back end's layouts (accumulator fit and u-increment fit compiled in and
     out), streamed and register coefficients, int16 planes with and without the remainders of
     wider words and planes kept wider (too many wide words), int32 state buffers and the kernel's
-    wider words (a state or velocity word beyond 32 bits); and every case moves its words (not
-    vacuous)."""
+    wider words (a state or velocity word beyond 32 bits), bundles as int16 pair dot products
+    (where the CPU has them) and not; and every case moves its words (not vacuous)."""
     from cnn_array.microarch import space_variant
+    from cnn_array.models import dot16
     from cnn_array.models.stencil import StencilModel
     from templates.program import grid_boundary
     seen = set()
@@ -388,11 +389,13 @@ def test_the_random_cases_cover_what_the_suite_claims():
         seen |= {prog.integrator, prog.formats.overflow, ("cols", bnd["cols"]), ("rows", bnd["rows"]),
                  ("acc_check", m.layout[2]), ("du_check", m.layout[3]), ("streamed", space_variant(prog)),
                  ("block_scaled", prog.tap_shift != 0), ("int16", m.planes.dtype == np.int16),
-                 ("remainders", m.wide[0].size > 0), ("int32 state", m.state_dtype == np.int32)}
+                 ("remainders", m.wide[0].size > 0), ("int32 state", m.state_dtype == np.int32),
+                 ("pair dots", m.pair_dots)}
         ref = reference(cid, case(cid).steps)
         start = case(cid).x0.reshape(ref.x.shape[1:])
         assert (ref.x[-1] != start).any(), f"{cid}: no word moved"
-    assert {"symplectic_euler", "forward_euler", "chua_yang", "fsr", "saturate", "wrap", "saturate_sym",
+    want = {("pair dots", False), ("pair dots", True)} if dot16.available() else {("pair dots", False)}
+    assert want | {"symplectic_euler", "forward_euler", "chua_yang", "fsr", "saturate", "wrap", "saturate_sym",
             ("cols", "open"), ("cols", "wrap"), ("cols", "replicate"), ("acc_check", True), ("acc_check", False),
             ("du_check", True), ("du_check", False), ("streamed", True), ("streamed", False), ("block_scaled", True),
             ("block_scaled", False), ("int16", True), ("int16", False), ("remainders", True),

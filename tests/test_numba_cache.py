@@ -49,9 +49,9 @@ def test_concurrent_compiles_share_one_cache_safely(tmp_path):
 # freshness: a kernel's cache stamp carries the digest of the helpers it compiles in
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-KERNEL_MODULES = ("cnn_array.analog.array", "cnn_array.cycle.compiled", "cnn_array.halo", "cnn_array.models.fixed",
-                  "cnn_array.models.float_discrete", "cnn_array.models.spin_barrier", "cnn_array.models.stencil",
-                  "cnn_array.tiling",
+KERNEL_MODULES = ("cnn_array.analog.array", "cnn_array.cycle.compiled", "cnn_array.halo", "cnn_array.models.dot16",
+                  "cnn_array.models.fixed", "cnn_array.models.float_discrete", "cnn_array.models.spin_barrier",
+                  "cnn_array.models.stencil", "cnn_array.tiling",
                   "fixedpoint.kernels", "fixedpoint.kernels_f64", "haptics.contact", "haptics.coupling",
                   "haptics.devices", "templates.program")
 

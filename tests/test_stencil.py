@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 
 from cnn_array.chips import load_chip
-from cnn_array.models import stencil
+from cnn_array.models import dot16, stencil
 from cnn_array.models.fixed import FixedModel
 from cnn_array.models.stencil import StencilModel
 from cnn_array.stability import omega_max, stable_step
@@ -564,3 +564,74 @@ def test_load_cells_outside_the_program_are_refused_by_both_models():
         for cell in (-1, prog.n_cells):
             with pytest.raises(ValueError, match="load cell"):
                 model.advance(model.initial(), 1, np.array([cell]), np.zeros((1, 1, 3), np.int64))
+
+
+# ---------------------------------------------------------------------------------------------
+# bundles as int16 pair dot products (cnn_array.models.dot16)
+
+needs_vnni = pytest.mark.skipif(not dot16.available(), reason="the CPU has no AVX512-VNNI: no pair dot products")
+
+
+@needs_vnni
+@pytest.mark.parametrize("seed", [5100, 5101, 5102, 5103, 5104, 5105])
+def test_pair_dots_give_the_float_bundles_words(seed):
+    """Random second-order ellipsoid nets (all three layers coupled: bundles) in random arithmetic
+    (8-24-bit words, every mode, fixed cells, loads): the bundles as pair dot products give the
+    float64 (or int64) bundles' words, events and all, over many steps; and the CSR model's.
+    Nets of 4096 cells and more run split too."""
+    rng = np.random.default_rng(seed)
+    rows, cols = (int(rng.integers(3, 12)), int(rng.integers(3, 40))) if seed % 3 else (64, 64)
+    prog = random_deformation(rng, rows, cols, ellipsoid_net=True)
+    x0, w0 = random_state(rng, prog)
+    cells = np.sort(rng.choice(prog.n_cells, size=2, replace=False)).astype(np.int64)
+    words = rng.integers(prog.datapath.s_lo // 2, prog.datapath.s_hi // 2, (40, 2, prog.n_layers))
+    ran = []
+    for par in (False, True) if prog.n_cells >= stencil.PARALLEL_CELLS else (False,):
+        pd, fl = StencilModel(prog, parallel=par), StencilModel(prog, parallel=par, pair_dots=False)
+        ran.append(pd.pair_dots)
+        a, b = pd.initial(x0, w0), fl.initial(x0, w0)
+        for lo, hi in ((0, 17), (17, 40)):
+            pd.advance(a, hi - lo, cells, words[lo:hi])
+            fl.advance(b, hi - lo, cells, words[lo:hi])
+        assert np.array_equal(a.x, b.x) and np.array_equal(a.w, b.w)
+        assert np.array_equal(a.events_per_cell, b.events_per_cell) and a.events_per_step == b.events_per_step
+    if not all(ran):                  # (refused: the bound or the planes; then nothing to compare)
+        pytest.skip(f"seed {seed}: the program does not take pair dot products ({prog.formats.state}, planes "
+                    f"{pd.planes.dtype})")
+    _compare(prog, 40, cells, words, x0, w0, split=17)
+
+
+def test_the_pair_dot_bound_covers_the_worst_sums():
+    """``dot16.fits`` against the worst case computed exactly: every coefficient word at +-|c|
+    and every source word at the extreme of its range, split as the kernel splits it (low 8 bits
+    sign-extended, the rest shifted down): an accepted case never leaves int32 nor its high
+    parts int16, and 23-bit words with full int16 planes, which could, are refused."""
+    def split(y: int) -> tuple[int, int]:
+        lo = ((y & 0xFF) ^ 0x80) - 0x80
+        assert (y - lo) % 256 == 0
+        return (y - lo) >> 8, lo
+
+    def worst(s_sum: int, y_max: int) -> int:
+        """The largest |sum| of either accumulator: every term at its largest part, one sign."""
+        his = [abs(split(y)[0]) for y in (y_max, -y_max - 1)]       # (|hi| grows with |y|)
+        return s_sum * max(128, *his), max(his)
+
+    for bits in range(8, 25):
+        y_max = 2 ** (bits - 1) - 1
+        for s_sum in (1, 300, 21 * 333, 21 * 32767, 63 * 32767):
+            if dot16.fits(s_sum, y_max):
+                total, hi = worst(s_sum, y_max)
+                assert total < 2 ** 31 and hi < 2 ** 15, (bits, s_sum)
+    assert dot16.fits(21 * 32767, 2 ** 17 - 1)            # falcon-fpga's 18-bit words, any int16 planes
+    assert not dot16.fits(21 * 32767, 2 ** 22 - 1)        # 23-bit words: the high sums could overflow
+    assert worst(21 * 32767, 2 ** 22 - 1)[0] >= 2 ** 31
+
+
+def test_pair_dots_asked_for_where_they_cannot_run_are_refused():
+    """pair_dots=True on a first-order card (no bundles of a second-order net) is refused with the
+    reason and the fix; auto runs the float64 bundles there."""
+    prog, _ = _first_order(FIRST_ORDER_SEEDS[0])
+    assert StencilModel(prog).pair_dots is False
+    reason = "lacks AVX512-VNNI" if not dot16.available() else "not second order"
+    with pytest.raises(ValueError, match=f"pair_dots=True, but .*{reason}.*leave pair_dots at None"):
+        StencilModel(prog, pair_dots=True)

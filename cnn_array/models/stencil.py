@@ -31,6 +31,8 @@ import numba
 from numba import njit, prange
 
 from cnn_array.halo import fill_halo
+from cnn_array.models import dot16
+from cnn_array.models.dot16 import LANES, acc_pitch, tile
 from cnn_array.models.kernel_choice import SPLIT, KernelChoice
 from cnn_array.models.spin_barrier import (SYNC_WORDS, TEAM_WORDS, barrier, job_done, post_job,
                                           rendezvous, wait_done, wait_job)
@@ -45,7 +47,7 @@ from templates.program import Program, grid_boundary, register_cell
 __all__ = ["BLOCK", "PARALLEL_CELLS", "StencilModel", "block_length"]
 
 _F64 = np.dtype(np.float64)
-_N_PARTS = 19                       # int64 arrays packed into the kernel's first constant argument
+_N_PARTS = 20                       # int64 arrays packed into the kernel's first constant argument
 _N_WORDS = 4                        # word arrays packed into its second
 _HEAD = _N_PARTS + 1 + _N_WORDS + 1  # the first's header: the bounds of both argument's parts
 # coefficient planes are int16 when at most this share of their words is wider: the wider words'
@@ -86,10 +88,10 @@ def block_length(span: int, nb: int, rows: int, itemsize: int = 8) -> int:
 
 @njit(cache=True)
 def _fill_halo(src, R, C, rrule, crule):
-    """Complete the one-cell halo of the padded layers src (L, (R + 2) * (C + 2)), row pitch C + 2,
-    with the shared halo fill (``cnn_array.halo``; open cells hold 0)."""
+    """Complete the one-cell halo of the padded layers src (L, (R + 2) * (C + 2) or more: a tile of
+    ``dot16`` may read past the end), row pitch C + 2, with the shared halo fill (``cnn_array.halo``; open cells hold 0)."""
     for q in range(src.shape[0]):
-        fill_halo(src[q].reshape(R + 2, C + 2), R, C, rrule, crule, 0)
+        fill_halo(src[q, :(R + 2) * (C + 2)].reshape(R + 2, C + 2), R, C, rrule, crule, 0)
 
 
 @njit(cache=True)
@@ -263,7 +265,7 @@ def _copy_remainders(src, dst, R, C, into):
 
 
 @cache
-def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool, narrow: bool):
+def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool, narrow: bool, dot16: bool):
     """Compile the stencil step loop for one set of compile-time choices.
 
     ``modes`` = ``Datapath.modes`` (cell kind, rounding, overflow, accumulator overflow codes) and
@@ -272,7 +274,9 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
     self coefficients, a bias plane, accumulator fit needed, fit of the u increment needed) removes
     branches and work a program does not need; ``narrow``: every state and velocity word fits 32
     bits (int32 conversions in pack and unpack; the caller passes int32 state buffers then,
-    ``StencilModel.state_dtype``). The word formats (shifts, ranges, widths) and the
+    ``StencilModel.state_dtype``); ``dot16``: the bundles' tap sums run as int16 pair dot products
+    (``cnn_array.models.dot16``: one destination triple, int32 state buffers, the accumulators
+    proven to fit int32). The word formats (shifts, ranges, widths) and the
     dither seed are run-time values (``Datapath.consts`` in the kernel's constants): every word
     length of a study runs the same compiled loop (the format helpers' powers of two are shifts that
     hoist out of the loops, ``fixedpoint.kernels_f64.pow2``; the values held in registers cost the
@@ -320,7 +324,7 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
         L, R2, P = shape
         # the program's constants, packed in a few groups (``StencilModel._pack_consts``: one
         # argument each costs the dispatcher about 0.2 us per call)
-        ints, wconst, planes, self_const, fmt, seed = consts
+        ints, wconst, planes, pairs, self_const, fmt, seed = consts
         # the formats (Datapath.consts); shifts as multiplies by powers of two (exact in both back
         # ends; sh_u, sh_w >= 0: the accumulator has the finest binary point)
         sh_u, sh_w, d, dv, s_lo, s_hi, s_bits, v_lo, v_hi, v_bits, a_lo, a_hi, a_bits, one_raw = fmt
@@ -338,10 +342,12 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
         still_k, still_start = ints[h[12]:h[13]], ints[h[13]:h[14]]
         wide_k, wide_p, wide_q, wide_off = ints[h[14]:h[15]], ints[h[15]:h[16]], ints[h[16]:h[17]], ints[h[17]:h[18]]
         wide_start = ints[h[18]:h[19]]
-        pl_value = wconst[h[20]:h[21]]
-        self_plane = wconst[h[21]:h[22]].reshape((L, (h[22] - h[21]) // L))
-        bias = wconst[h[22]:h[23]].reshape((L, (h[23] - h[22]) // L))
-        wide_rest = wconst[h[23]:h[24]]
+        npr = (h[20] - h[19]) // 2
+        pr_plan = ints[h[19]:h[20]].reshape((npr, 2))   # (flat index of both sources in a step's x at o = 0)
+        pl_value = wconst[h[21]:h[22]]
+        self_plane = wconst[h[22]:h[23]].reshape((L, (h[23] - h[22]) // L))
+        bias = wconst[h[23]:h[24]].reshape((L, (h[24] - h[23]) // L))
+        wide_rest = wconst[h[24]:h[25]]
         xs, ws, ev_flat, es, sync, ev_blk = bufs
         state_x, state_w, state_e, k_start = io
         load_k, load_coef, load_words, held = loads
@@ -429,18 +435,26 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
                         k0 = c_lo + b * blk
                         n = min(blk, c_hi - k0)
                         o = k0 + P + 1
-                        acc = np.empty((L, n), dtype=word)
+                        acc = np.empty((L, acc_pitch(n, 8) if dot16 else n), dtype=word)
                         blk_ev = 0
                         hot = ev_blk[b] > 0                     # events in this block last step
                         for p in range(L):
                             if has_bias:
-                                acc[p, :] = bias[p, k0:k0 + n]
+                                acc[p, :n] = bias[p, k0:k0 + n]
                             elif lay_set[p] == 0:
                                 acc[p, :] = 0
                         # bundles: 3 source words (layer, offset) feed 3 destination layers, 9 planes in
                         # one pass: each source word is loaded once for three taps and each accumulator
                         # once for three, which is what bounds this loop (load ports, not multipliers)
-                        for u in range(bn_dst.shape[0]):
+                        if dot16:
+                            # the bundles' taps as int16 pair dot products, sixteen cells a tile
+                            # (``dot16``: the tail tile's lanes past n land in the row's spare columns)
+                            first = bn_set[0] != 0 and not has_bias
+                            d0, d1, d2 = bn_dst[0, 0], bn_dst[0, 1], bn_dst[0, 2]
+                            xflat = x.ravel()
+                            for t in range(0, n, LANES):
+                                tile(acc, xflat, pairs, pr_plan, d0, d1, d2, o, k0 + t, t, first)
+                        for u in range(0 if dot16 else bn_dst.shape[0]):
                             a0 = acc[bn_dst[u, 0]]
                             a1 = acc[bn_dst[u, 1]]
                             a2 = acc[bn_dst[u, 2]]
@@ -720,7 +734,7 @@ class StencilModel:
     time (two threads advancing the same model at once would share them); states are the caller's.
     """
 
-    def __init__(self, prog: Program, parallel: bool | None = None):
+    def __init__(self, prog: Program, parallel: bool | None = None, pair_dots: bool | None = None):
         bnd = grid_boundary(prog.nbr, prog.grid) if prog.grid is not None else None
         if bnd is None:
             raise ValueError("stencil model: the program is not a grid with per-axis boundary rules; use FixedModel")
@@ -829,8 +843,8 @@ class StencilModel:
         # half of the net then nearly fits its L2, docs/performance.md), else the kernel's words
         sw = np.int32 if self.dp.narrow else word
         self.state_dtype = np.dtype(sw)
-        self._xs = np.zeros((2, L, (R + 2) * P), sw)
-        self._ws = np.zeros((2, L, (R + 2) * P), sw)
+        self._xs = np.zeros((2, L, (R + 2) * P + dot16.LANES), sw)     # (a dot16 tile may read past the end)
+        self._ws = np.zeros((2, L, (R + 2) * P + dot16.LANES), sw)
         self._ev_flat = np.zeros(M, np.int64)                # events per cell of the compute range
         # error-feedback remainders of two steps (noise-shaped programs), padded like the state
         self._es = np.zeros((2, 2, L, (R + 2) * P) if self.dp.shaped else (2, 2, 1, 1), word)
@@ -841,8 +855,9 @@ class StencilModel:
         shaped = self.dp.shaped                              # both fits always checked (_cell_shaped)
         self.layout = (has_self_plane, has_bias, shaped or acc_max > self.dp.a_hi, shaped or self._du_may_overflow())
         # (the one-thread and the split kernel; a kernel compiles or loads at its first call)
+        self.pair_dots, self.pr_plan, self.pairs = self._pair_plan(pair_dots)
         self._runs = tuple(_kernel(self.dp.modes, (self.dp.ef, self.dp.dither), self.f64, self.layout, split,
-                                   self.dp.narrow) for split in (False, True))
+                                   self.dp.narrow, self.pair_dots) for split in (False, True))
         # the kernel's argument groups that do not change between calls
         self._geom = (self.shape, self.block, self.span[0], self.span[1], self.rrule, self.crule, *self.rows_run,
                       threads)
@@ -875,13 +890,57 @@ class StencilModel:
         coefficient, the formats (``Datapath.consts``) and the dither seed."""
         ints = [self.pl_start, self.pl_streamed, self.pl_row, self.pl_q, self.pl_off, self.bn_dst, self.bn_q,
                 self.bn_off, self.bn_row, self.bn_set, self.lay_set, self.live_mask, self.still_k, self.still_start,
-                *self.wide[:5]]
+                *self.wide[:5], self.pr_plan]
         words = [self.pl_value, self.self_plane, self.bias, self.wide[5]]
         assert len(ints) == _N_PARTS and len(words) == _N_WORDS
         head = np.concatenate([np.cumsum([0] + [a.size for a in ints]) + _HEAD, np.cumsum([0] + [a.size for a in words])])
         packed = np.concatenate([head] + [np.asarray(a, np.int64).ravel() for a in ints]).astype(np.int64)
         wconst = np.concatenate([np.asarray(a).ravel() for a in words]).astype(self.pl_value.dtype)
-        return (packed, wconst, self.planes, self.self_const, *self.dp.run_time())
+        return (packed, wconst, self.planes, self.pairs, self.self_const, *self.dp.run_time())
+
+    def _pair_plan(self, wanted: bool | None) -> tuple[bool, np.ndarray, np.ndarray]:
+        """(whether the bundles run as int16 pair dot products, their plan, the pair planes).
+
+        They do (``cnn_array.models.dot16``) when ``wanted`` is not False, the CPU has the
+        instructions, every bundle feeds the same three layers of a second-order net, the planes
+        are int16, the state buffers int32 and both int32 sums provably exact; ``wanted`` True
+        and any of that missing is refused. The plan has a row per pair of bundle sources: the
+        flat index of each in the padded state words (layer x a layer's length + offset); pair k's
+        coefficient words for the three destination layers are rows 3 k .. 3 k + 2 of the pair
+        planes. An odd source pairs with a zero plane."""
+        none = (False, np.zeros((0, 2), np.int64), np.zeros((1, 1), np.int32))
+        if wanted is False:
+            return none
+        dst = {tuple(d) for d in self.bn_dst}
+        s_max = max(-self.dp.s_lo, self.dp.s_hi)
+        sums = 0.0
+        if len(dst) == 1 and self.planes.dtype == np.int16:
+            for j in range(3):
+                rows = self.bn_row[:, j, :].ravel()
+                sums = max(sums, float(np.abs(self.planes[rows].astype(np.int64)).sum(axis=0).max()))
+        why = ("the CPU lacks AVX512-VNNI" if not dot16.available() else
+               "the net is not second order" if self.prog.kind != "second_order" else
+               "it has no bundles (three source words into three layers)" if not dst else
+               "its bundles do not all feed the same three layers" if len(dst) != 1 else
+               "its coefficient planes are not int16" if self.planes.dtype != np.int16 else
+               "its state words do not fit int32" if not self.dp.narrow else
+               "its tap sums could leave int32" if not dot16.fits(sums, s_max) else "")
+        if why:
+            if wanted:
+                raise ValueError(f"stencil model: pair_dots=True, but {why}; leave pair_dots at None (auto)")
+            return none
+        src = [(int(self.bn_q[u, i]), int(self.bn_off[u, i]), [int(self.bn_row[u, j, i]) for j in range(3)])
+               for u in range(len(self.bn_q)) for i in range(3)]
+        if len(src) % 2:
+            src.append((src[-1][0], src[-1][1], [-1, -1, -1]))     # (its plane words are zero)
+        stride = self._xs.shape[2]                           # (one layer's padded words)
+        plan, rows = [], []
+        for k in range(0, len(src), 2):
+            (q0, f0, r0), (q1, f1, r1) = src[k], src[k + 1]
+            plan.append((q0 * stride + f0, q1 * stride + f1))
+            rows += [(r0[j], r1[j]) for j in range(3)]
+        return True, np.array(plan, np.int64), dot16.pair_planes(self.planes, np.array(rows, np.int64),
+                                                                 self.planes.shape[1] + dot16.LANES)
 
     @staticmethod
     def _taps(prog: Program, P: int) -> list[tuple]:
