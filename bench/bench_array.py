@@ -10,18 +10,25 @@ streaming bandwidth (a numba copy over buffers as large as the step's working se
 fits a cache is timed at that cache's speed; a 64 MB copy is reported beside it for DRAM) and the
 multiply-accumulate peak (float64 DGEMM through numpy's BLAS, 512 x 512, which runs close to the
 FMA units' peak). The fraction of the limit is the roofline time max(bytes / bandwidth, MACs /
-peak) over the measured step time. Beside them, how the threads scale on an FMA-bound and on a
-latency-bound loop: on a host whose vCPUs are hyperthreads of one core the first is about 1, and
-the step (bound by arithmetic) cannot scale with the threads either (docs/performance.md).
+peak) over the measured step time. The step, scipy's step and both limits run in turn, round
+after round (``common.interleaved``), and each ratio is the median of its per-round ratios: on
+this shared host one workload timed after another can land in a phase twice as fast or slow,
+and a ratio across phases says more about the host than the code. The fraction against the
+whole run's best limits is reported beside it (``fraction_of_best_limit``). Beside them, how the
+threads scale on an FMA-bound and on a latency-bound loop: on a host whose vCPUs are
+hyperthreads of one core the first is about 1, and the step (bound by arithmetic) cannot scale
+with the threads either (docs/performance.md).
 """
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import numba
 import numpy as np
 import scipy.sparse as sp
 from numba import njit, prange
 
-from .common import Results, best_time, cpu_hog, median_time
+from .common import Results, best_time, cpu_hog, interleaved, median_time
 
 NAME = "array"
 
@@ -32,19 +39,28 @@ def _copy(a, b):
         b[i] = a[i]
 
 
-def bandwidth(nbytes: int, threads: int) -> float:
-    """Streaming copy rate (bytes read + written per s) over a working set of ``nbytes``: the
-    best of 15 samples (``best_time``)."""
+def _copy_timer(nbytes: int, threads: int) -> tuple[Callable[[], None], int]:
+    """A streaming copy over a working set of ``nbytes`` on ``threads`` threads, and the bytes it
+    moves (read + written) per call."""
     n = max(nbytes // 16, 1024)                   # two float64 buffers of n words
     a = np.ones(n)
     b = np.empty_like(a)
-    old = numba.get_num_threads()
-    numba.set_num_threads(threads)
-    try:
-        t = best_time(lambda: _copy(a, b), repeat=15, min_time=0.01)
-    finally:
-        numba.set_num_threads(old)
-    return 2 * a.nbytes / t
+
+    def copy() -> None:
+        old = numba.get_num_threads()
+        numba.set_num_threads(threads)
+        try:
+            _copy(a, b)
+        finally:
+            numba.set_num_threads(old)
+    return copy, 2 * a.nbytes
+
+
+def bandwidth(nbytes: int, threads: int) -> float:
+    """Streaming copy rate (bytes read + written per s) over a working set of ``nbytes``: the
+    best of 15 samples (``best_time``)."""
+    copy, moved = _copy_timer(nbytes, threads)
+    return moved / best_time(copy, repeat=15, min_time=0.01)
 
 
 @njit(cache=True, parallel=True, fastmath={"contract"})
@@ -86,15 +102,14 @@ def thread_scaling(threads: int, quick: bool) -> tuple[float, float]:
     return times[1][0] / times[threads][0], times[1][1] / times[threads][1]
 
 
-def mac_peak(quick: bool) -> float:
-    """Float64 multiply-accumulates per second of a 512 x 512 DGEMM (numpy's BLAS, all cores): the
-    best of 15 samples (``best_time``)."""
+def _dgemm_timer(quick: bool) -> tuple[Callable[[], None], int]:
+    """A float64 DGEMM through numpy's BLAS (512 x 512, all cores; 256 quick) and its
+    multiply-accumulates per call."""
     n = 256 if quick else 512
     a = np.random.default_rng(0).standard_normal((n, n))
     b = a.T.copy()
     c = np.empty_like(a)
-    t = best_time(lambda: np.matmul(a, b, out=c), repeat=15, min_time=0.02)
-    return n ** 3 / t
+    return lambda: np.matmul(a, b, out=c), n ** 3
 
 
 def _deformation_case(rows: int, cols: int):
@@ -147,7 +162,8 @@ def run(quick: bool = False) -> Results:
     from templates.program import program_card
     res = Results(NAME)
     cores = numba.get_num_threads()
-    peak = mac_peak(quick)
+    gemm, gemm_macs = _dgemm_timer(quick)
+    peak = gemm_macs / best_time(gemm, repeat=15, min_time=0.02)
     res.add("limit.mac_per_s", peak, "MAC/s", f"float64 DGEMM, {cores} threads")
     res.add("limit.dram_bandwidth_Bps", bandwidth(64 << 20, cores), "B/s", f"64 MB copy, {cores} threads")
     fma_x, chain_x = thread_scaling(cores, quick)
@@ -166,24 +182,44 @@ def run(quick: bool = False) -> Results:
         # a call runs many steps, as a run does: the per-call set-up (state words into the padded
         # layout and back) is timed on its own
         steps = 100 if prog.n_cells > 10000 else 500
-        # ~6 s at 128x128x3: outlasts the host's slow phases (the lambdas run before the loop moves on)
-        t_ours = median_time(lambda: m.advance(st, steps), repeat=31) / steps  # noqa: B023
         t_call = median_time(lambda: m.advance(st, 0), repeat=7, min_time=0.01)  # noqa: B023
         step, nnz = _scipy_step(prog)
-        t_sp = median_time(step, repeat=15, min_time=0.02)
         threads = cores if m.parallel else 1
         traffic = m.bytes_per_step()
-        bw = bandwidth(traffic, threads)
-        roof = max(traffic / bw, m.macs_per_step() / (peak * threads / cores))
+        copy, moved = _copy_timer(traffic, threads)
+        # ours, scipy's step and the machine's limits in turn, round after round: each ratio is
+        # taken within a round (one phase of the host), then the median over the rounds; 9 rounds
+        # of 3 calls (~6 s at 128x128x3) outlast the host's slow phases
+        per = interleaved({"ours": (lambda: m.advance(st, steps), 3, 0.0, "median"),  # noqa: B023
+                           "scipy": (step, 3, 0.02, "median"),
+                           "gemm": (gemm, 3, 0.01, "best"),
+                           "copy": (copy, 3, 0.01, "best")}, 3 if quick else 9)
+        t_r = np.array(per["ours"]) / steps
+        sp_r = np.array(per["scipy"])
+        bw_r = moved / np.array(per["copy"])
+        gemm_r = gemm_macs / np.array(per["gemm"])          # MAC/s on all cores
+        share = threads / cores                              # of the peak, for a step on fewer threads
+        roof_r = np.maximum(traffic / bw_r, m.macs_per_step() / (gemm_r * share))
+        t_ours = float(np.median(t_r))
+        # the same against the best limits of the whole run (a ceiling no round beat)
+        roof_best = max(traffic / bw_r.max(), m.macs_per_step() / (max(peak, gemm_r.max()) * share))
         ran = f", threads auto: ran {m.choice.summary()['kernel']}" if m.choice else ""
         res.add(f"step_s.{key}", t_ours, "s", f"fixed point, {prog.n_cells} cells x {prog.n_layers} layers, "
                 f"{threads} thread(s){ran}")
         res.add(f"call_overhead_s.{key}", t_call, "s", "advance() set-up and tear-down, not in step_s")
-        res.add(f"scipy_sparse_step_s.{key}", t_sp, "s", f"float64 CSR, {nnz} nnz")
-        res.add(f"speedup_vs_scipy_sparse.{key}", t_sp / t_ours, "x", "target >= 10 at 128x128x3")
+        res.add(f"scipy_sparse_step_s.{key}", float(np.median(sp_r)), "s", f"float64 CSR, {nnz} nnz")
+        speedup = sp_r / t_r
+        res.add(f"speedup_vs_scipy_sparse.{key}", float(np.median(speedup)), "x",
+                f"median of {speedup.size} interleaved rounds ({speedup.min():.3g}-{speedup.max():.3g}); target >= 10 "
+                "at 128x128x3")
         res.add(f"bytes_per_step.{key}", traffic, "B", f"planes {m.planes.dtype}, state {m.state_dtype}")
-        res.add(f"bandwidth_Bps.{key}", bw, "B/s", f"copy over the same working set, {threads} thread(s)")
-        res.add(f"fraction_of_limit.{key}", roof / t_ours, "", "roofline time / step time (target >= 0.5 at 128x128x3)")
+        res.add(f"bandwidth_Bps.{key}", float(bw_r.max()), "B/s", f"copy over the same working set, {threads} thread(s), "
+                "best round")
+        frac = roof_r / t_r
+        res.add(f"fraction_of_limit.{key}", float(np.median(frac)), "",
+                f"roofline time / step time, median of {frac.size} interleaved rounds ({frac.min():.3g}-{frac.max():.3g}), "
+                "limits measured in each round (target >= 0.5 at 128x128x3)")
+        res.add(f"fraction_of_best_limit.{key}", roof_best / t_ours, "", "the same against the run's best limits")
         res.add(f"cell_updates_per_s.{key}", prog.n_cells * prog.n_layers / t_ours, "1/s")
         if key == "128x128x3":
             t_busy = _contended(lambda: m.advance(st, steps), steps)  # noqa: B023

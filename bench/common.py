@@ -1,5 +1,5 @@
 """Shared timing helpers for the benchmarks: medians (and best times, for machine limits) over
-repeats, flat dotted result keys."""
+repeats, workloads interleaved round by round for ratios, flat dotted result keys."""
 from __future__ import annotations
 
 import statistics
@@ -43,6 +43,23 @@ def best_time(fn: Callable[[], object], repeat: int = 15, warmup: int = 1, min_t
     in a phase where a neighbour holds the cache or the core, and a ceiling measured there is too
     low, which would flatter every fraction of it."""
     return min(_samples(fn, repeat, warmup, min_time))
+
+
+def interleaved(timers: dict[str, tuple[Callable[[], object], int, float, str]], rounds: int) -> dict[str, list[float]]:
+    """Per-round times of several workloads run in turn, round after round: ``timers`` maps a name
+    to (fn, samples per round, ``min_time``, "median" or "best"); returns each name's ``rounds``
+    per-round values (the median or the best of its samples in that round, ``_samples``). A ratio
+    of two names taken round by round compares them in the same phase of a shared host (one
+    measured after the other can land in a phase twice as fast or slow); each fn runs once untimed
+    first."""
+    for fn, *_ in timers.values():
+        fn()
+    out: dict[str, list[float]] = {name: [] for name in timers}
+    for _ in range(rounds):
+        for name, (fn, repeat, min_time, stat) in timers.items():
+            s = _samples(fn, repeat, 0, min_time)
+            out[name].append(min(s) if stat == "best" else statistics.median(s))
+    return out
 
 
 @contextmanager
