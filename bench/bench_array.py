@@ -14,7 +14,10 @@ peak) over the measured step time. The step, scipy's step and both limits run in
 after round (``common.interleaved``), and each ratio is the median of its per-round ratios: on
 this shared host one workload timed after another can land in a phase twice as fast or slow,
 and a ratio across phases says more about the host than the code. The fraction against the
-whole run's best limits is reported beside it (``fraction_of_best_limit``). Beside them, how the
+whole run's best limits is reported beside it (``fraction_of_best_limit``), and the byte bound
+alone (``fraction_of_byte_limit``): where the bundles run as int16 pair dot products
+(``cnn_array.models.dot16``) their arithmetic is not bound by the DGEMM rate, and the bytes are
+the ceiling no instruction set moves. Beside them, how the
 threads scale on an FMA-bound and on a latency-bound loop: on a host whose vCPUs are
 hyperthreads of one core the first is about 1, and the step (bound by arithmetic) cannot scale
 with the threads either (docs/performance.md).
@@ -220,6 +223,9 @@ def run(quick: bool = False) -> Results:
                 f"roofline time / step time, median of {frac.size} interleaved rounds ({frac.min():.3g}-{frac.max():.3g}), "
                 "limits measured in each round (target >= 0.5 at 128x128x3)")
         res.add(f"fraction_of_best_limit.{key}", roof_best / t_ours, "", "the same against the run's best limits")
+        res.add(f"fraction_of_byte_limit.{key}", float(np.median(traffic / bw_r / t_r)), "",
+                "bytes / bandwidth over step time, median of the rounds: the part no arithmetic removes "
+                f"(bundles {'as int16 pair dot products' if m.pair_dots else 'in float64'})")
         res.add(f"cell_updates_per_s.{key}", prog.n_cells * prog.n_layers / t_ours, "1/s")
         if key == "128x128x3":
             t_busy = _contended(lambda: m.advance(st, steps), steps)  # noqa: B023

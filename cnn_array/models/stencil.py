@@ -17,6 +17,9 @@ casts, update, events) before the next block.
 Two arithmetic back ends share the loop: float64 words, used whenever every raw word and partial
 sum provably stays below 2**52 (exact, and it vectorises: AVX2 has no 64-bit integer multiply,
 min/max or arithmetic shift), and int64 words otherwise (e.g. 28-bit words with 28-bit taps).
+On a CPU with AVX512-VNNI the bundles of a second-order net run as int16 pair dot products
+instead (``cnn_array.models.dot16``: two taps per int32 lane, exact under a bound checked per
+program), and their sums join the same accumulators.
 Layout and measured speed: docs/fixed_point_model.md, docs/performance.md.
 """
 from __future__ import annotations
@@ -719,7 +722,9 @@ class StencilModel:
     coefficient planes: int16 when at most ``NARROW_SHARE`` of their words are wider, else the
     narrowest type that holds them), ``wide`` (the wider words' remainders, added cell by cell:
     compute index, destination layer, source layer, source offset, start per block, remainder),
-    ``bn_*`` (bundles of nine planes run in one pass), ``pl_scalar`` (which
+    ``bn_*`` (bundles of nine planes run in one pass), ``pair_dots`` (the bundles run as int16
+    pair dot products, ``_pair_plan``; the constructor's ``pair_dots`` False keeps the float64
+    bundles, True insists), ``pl_scalar`` (which
     of the other taps are registers), ``parallel`` (rows may be split over the cores: the
     constructor's ``parallel``, or by default nets of ``PARALLEL_CELLS`` cells or more on a machine
     with more than one numba thread), ``choice`` (by default on such nets: the
@@ -972,11 +977,14 @@ class StencilModel:
         return out
 
     def bytes_per_step(self) -> int:
-        """Bytes a step streams over its compute range: the coefficient planes, per-cell self and
+        """Bytes a step streams over its compute range: the coefficient planes (the bundles' pair
+        planes when they run as pair dot products), per-cell self and
         bias words, the state read and written (x, and w for second-order cells; ``state_dtype``),
         padded layout."""
         L, S = self.prog.n_layers, self.span[1] - self.span[0]
-        words = self.planes.itemsize * (9 * len(self.bn_dst) + int(self.pl_streamed.sum())) * S
+        bundles = self.pairs.itemsize * self.pairs.shape[0] if self.pair_dots else \
+            self.planes.itemsize * 9 * len(self.bn_dst)                  # (per cell)
+        words = (bundles + self.planes.itemsize * int(self.pl_streamed.sum())) * S
         words += self.wide[0].size * (8 * 5 + 8)          # the wide words' remainders and their indices
         per_cell = (self.self_plane.itemsize if self.layout[0] else 0) + (self.bias.itemsize if self.layout[1] else 0)
         words += L * S * per_cell
