@@ -6,7 +6,8 @@ The programs cover both word back ends (float64 under the 2**52 bound, int64 oth
 serial and the parallel kernel, each layout flag (per-cell self coefficients, bias plane,
 accumulator fit), every overflow mode and all seven rounding modes, open / wrap / replicate
 boundaries, fixed cells, saturation and wrap events, runs split over two calls, and loads that
-repeat a cell.
+repeat a cell; and the bundles as int16 pair dot products against the float64 bundles (where
+the CPU has AVX512-VNNI), with the bound that keeps them exact.
 
 Seeded random programs against the CSR model run in the conformance suite
 (tests/test_conformance.py, the same seeds as here); this file holds the hand-built programs,

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from cnn_array.models.stencil import StencilModel
-from tests.randprog import random_state
+from tests.randprog import random_deformation, random_state
 from tests.test_stencil import _large
 
 pytestmark = pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="one numba thread: no split kernel")
@@ -73,6 +73,21 @@ def test_held_ticks_on_the_team_give_the_one_thread_words():
     assert team._team is not None and team._team.alive and team._team.size >= 2
     _same(want, got)
     assert sum(t[2] for t in got[:-1]) > 0 and not np.array_equal(a.x, random_state(np.random.default_rng(3), prog)[0])
+
+
+def test_held_ticks_with_pair_dots_on_the_team_give_the_float_bundles_words():
+    """A 64 x 64 ellipsoid net (its bundles couple all three layers) whose split ticks run the
+    bundles as int16 pair dot products on the team: the one-thread float64 bundles' words."""
+    prog = random_deformation(np.random.default_rng(5201), 64, 64, ellipsoid_net=True)
+    one, team = StencilModel(prog, parallel=False, pair_dots=False), StencilModel(prog, parallel=True)
+    if not team.pair_dots:
+        pytest.skip("no pair dot products here (the CPU lacks AVX512-VNNI, or the program's bound)")
+    x0, w0 = random_state(np.random.default_rng(6), prog)
+    ticks = _ticks(prog, 7, 30)
+    limit = float(prog.f_scale)
+    b = team.initial(x0, w0)
+    _same(_run(one, one.initial(x0, w0), ticks, limit), _run(team, b, ticks, limit))
+    assert team._team is not None and team._team.alive and not np.array_equal(b.x, x0)
 
 
 def test_a_dithered_program_on_the_team_gives_the_one_thread_words():

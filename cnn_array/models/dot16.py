@@ -2,10 +2,11 @@
 
 The float64 bundle loop spends two conversions on every coefficient word (int16 -> int32 ->
 float64) beside its one multiply-add, and on a Zen 5 core those conversions, not the multiplies,
-bound it (docs/performance.md, "int16 pair dot products"). ``vpdpwssd`` multiplies sixteen
-pairs of int16 words and adds each pair's two products into an int32 lane in one instruction.
-So two taps of a cell go into one lane: the two coefficient words sit side by side in an int32
-plane word, and the two source words beside them, at run time.
+bound it (docs/performance.md, "int16 pair dot products"). ``vpdpwssd`` multiplies the 32
+int16 words of one register by the 32 of another and adds each adjacent pair of products into
+one of 16 int32 lanes, in one instruction. So two taps of a cell go into one lane: their two
+coefficient words sit side by side in an int32 "pair plane" word, and their two source words
+are put side by side at run time.
 
 A source word is a state word of up to 23 bits, so it is split into y = 256 * hi + lo, with lo
 the sign-extended low 8 bits (-128 .. 127) and hi = (y - lo) / 256, exactly. Two int32
