@@ -20,6 +20,7 @@ layers' accumulators. It runs only where the CPU has AVX512-VNNI and AVX512-BW (
 """
 from __future__ import annotations
 
+import functools
 import os
 
 import numpy as np
@@ -35,9 +36,11 @@ _I32 = ir.IntType(32)
 _V32 = ir.VectorType(_I32, LANES)
 
 
+@functools.cache
 def available() -> bool:
     """Whether this process compiles for a CPU with AVX512-VNNI and AVX512-BW: the host's own
-    (numba compiles for it unless NUMBA_CPU_NAME names another CPU)."""
+    (numba compiles for it unless NUMBA_CPU_NAME names another CPU). Asked once per process
+    (LLVM's feature query takes about 0.15 ms, and every model build asks)."""
     if os.environ.get("NUMBA_CPU_NAME", "host") != "host":
         return False
     import llvmlite.binding as ll

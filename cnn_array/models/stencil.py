@@ -917,19 +917,16 @@ class StencilModel:
         if wanted is False:
             return none
         dst = {tuple(d) for d in self.bn_dst}
-        s_max = max(-self.dp.s_lo, self.dp.s_hi)
-        sums = 0.0
-        if len(dst) == 1 and self.planes.dtype == np.int16:
-            for j in range(3):
-                rows = self.bn_row[:, j, :].ravel()
-                sums = max(sums, float(np.abs(self.planes[rows].astype(np.int64)).sum(axis=0).max()))
         why = ("the CPU lacks AVX512-VNNI" if not dot16.available() else
                "the net is not second order" if self.prog.kind != "second_order" else
                "it has no bundles (three source words into three layers)" if not dst else
                "its bundles do not all feed the same three layers" if len(dst) != 1 else
                "its coefficient planes are not int16" if self.planes.dtype != np.int16 else
-               "its state words do not fit int32" if not self.dp.narrow else
-               "its tap sums could leave int32" if not dot16.fits(sums, s_max) else "")
+               "its state words do not fit int32" if not self.dp.narrow else "")
+        if not why:         # the bound last: the largest per-cell |coefficient| sum of a destination
+            sums = max(float(np.abs(self.planes[self.bn_row[:, j, :].ravel()].astype(np.int64)).sum(axis=0).max())
+                       for j in range(3))
+            why = "" if dot16.fits(sums, max(-self.dp.s_lo, self.dp.s_hi)) else "its tap sums could leave int32"
         if why:
             if wanted:
                 raise ValueError(f"stencil model: pair_dots=True, but {why}; leave pair_dots at None (auto)")
