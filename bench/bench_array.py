@@ -5,22 +5,24 @@ planes) and a 512 x 512 image template (EDGE, space-invariant). Our step is the 
 model (rows split over the machine's cores from 4096 cells up, serial below); the baseline is the
 same folded step in float64 with scipy.sparse (CSR SpMV plus vector updates).
 
-The machine's limits are measured in the same run, with as many threads as our step uses:
-streaming bandwidth (a numba copy over buffers as large as the step's working set, so data that
-fits a cache is timed at that cache's speed; a 64 MB copy is reported beside it for DRAM) and the
-multiply-accumulate peak (float64 DGEMM through numpy's BLAS, 512 x 512, which runs close to the
-FMA units' peak). The fraction of the limit is the roofline time max(bytes / bandwidth, MACs /
-peak) over the measured step time. The step, scipy's step and both limits run in turn, round
-after round (``common.interleaved``), and each ratio is the median of its per-round ratios: on
-this shared host one workload timed after another can land in a phase twice as fast or slow,
-and a ratio across phases says more about the host than the code. The fraction against the
-whole run's best limits is reported beside it (``fraction_of_best_limit``), and the byte bound
-alone (``fraction_of_byte_limit``): where the bundles run as int16 pair dot products
-(``cnn_array.models.dot16``) their arithmetic is not bound by the DGEMM rate, and the bytes are
-the ceiling no instruction set moves. Beside them, how the
-threads scale on an FMA-bound and on a latency-bound loop: on a host whose vCPUs are
-hyperthreads of one core the first is about 1, and the step (bound by arithmetic) cannot scale
-with the threads either (docs/performance.md).
+The machine's limits are measured in the same run, with as many threads as our step uses: streaming
+bandwidth (a numba copy over buffers as large as the step's working set, so data that fits a cache
+is timed at that cache's speed; a 64 MB copy is reported beside it for DRAM) and the multiply-
+accumulate peak (float64 DGEMM through numpy's BLAS, 512 x 512, which runs close to the FMA units'
+peak, on one core, times the step's threads). numpy's BLAS runs on one thread for the whole bench:
+OpenBLAS's worker threads spin for about 0.1 s after each call (its default thread timeout, 2**28
+cycles) and took the second core from the split step timed after the DGEMM of each round
+(docs/performance.md, "A spinning BLAS thread beside the step"). The fraction of the limit is the
+roofline time max(bytes / bandwidth, MACs / peak) over the measured step time. The step, scipy's
+step and both limits run in turn, round after round (``common.interleaved``), and each ratio is the
+median of its per-round ratios: on this shared host one workload timed after another can land in a
+phase twice as fast or slow, and a ratio across phases says more about the host than the code. The
+fraction against the whole run's best limits is reported beside it (``fraction_of_best_limit``), and
+the byte bound alone (``fraction_of_byte_limit``): where the bundles run as int16 pair dot products
+(``cnn_array.models.dot16``) their arithmetic is not bound by the DGEMM rate, and the bytes are the
+ceiling no instruction set moves. Beside them, how the threads scale on an FMA-bound and on a
+latency-bound loop: on a host whose vCPUs are hyperthreads of one core the first is about 1, and the
+step (bound by arithmetic) cannot scale with the threads either (docs/performance.md).
 """
 from __future__ import annotations
 
@@ -30,6 +32,7 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 from numba import njit, prange
+from threadpoolctl import threadpool_limits
 
 from .common import Results, best_time, cpu_hog, interleaved, median_time
 
@@ -106,8 +109,8 @@ def thread_scaling(threads: int, quick: bool) -> tuple[float, float]:
 
 
 def _dgemm_timer(quick: bool) -> tuple[Callable[[], None], int]:
-    """A float64 DGEMM through numpy's BLAS (512 x 512, all cores; 256 quick) and its
-    multiply-accumulates per call."""
+    """A float64 DGEMM through numpy's BLAS (512 x 512; 256 quick) and its multiply-accumulates
+    per call (on one core: ``run`` holds BLAS to one thread)."""
     n = 256 if quick else 512
     a = np.random.default_rng(0).standard_normal((n, n))
     b = a.T.copy()
@@ -155,6 +158,12 @@ def _scipy_step(prog, t=None):
 
 
 def run(quick: bool = False) -> Results:
+    """The array bench, with numpy's BLAS held to one thread (no BLAS worker spins beside the step)."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run(quick)
+
+
+def _run(quick: bool) -> Results:
     from cnn_array import library
     from cnn_array.models.stencil import StencilModel
     from cnn_array.patterns import make
@@ -166,8 +175,8 @@ def run(quick: bool = False) -> Results:
     res = Results(NAME)
     cores = numba.get_num_threads()
     gemm, gemm_macs = _dgemm_timer(quick)
-    peak = gemm_macs / best_time(gemm, repeat=15, min_time=0.02)
-    res.add("limit.mac_per_s", peak, "MAC/s", f"float64 DGEMM, {cores} threads")
+    peak = gemm_macs / best_time(gemm, repeat=15, min_time=0.02)          # one core's
+    res.add("limit.mac_per_s", peak * cores, "MAC/s", f"float64 DGEMM on one core x {cores} cores")
     res.add("limit.dram_bandwidth_Bps", bandwidth(64 << 20, cores), "B/s", f"64 MB copy, {cores} threads")
     fma_x, chain_x = thread_scaling(cores, quick)
     res.add("limit.fma_thread_scaling", fma_x, "x", f"an FMA-bound loop on {cores} threads over 1 (about 1: the "
@@ -200,12 +209,11 @@ def run(quick: bool = False) -> Results:
         t_r = np.array(per["ours"]) / steps
         sp_r = np.array(per["scipy"])
         bw_r = moved / np.array(per["copy"])
-        gemm_r = gemm_macs / np.array(per["gemm"])          # MAC/s on all cores
-        share = threads / cores                              # of the peak, for a step on fewer threads
-        roof_r = np.maximum(traffic / bw_r, m.macs_per_step() / (gemm_r * share))
+        gemm_r = gemm_macs / np.array(per["gemm"]) * threads    # MAC/s on the step's cores
+        roof_r = np.maximum(traffic / bw_r, m.macs_per_step() / gemm_r)
         t_ours = float(np.median(t_r))
         # the same against the best limits of the whole run (a ceiling no round beat)
-        roof_best = max(traffic / bw_r.max(), m.macs_per_step() / (max(peak, gemm_r.max()) * share))
+        roof_best = max(traffic / bw_r.max(), m.macs_per_step() / max(peak * threads, gemm_r.max()))
         ran = f", threads auto: ran {m.choice.summary()['kernel']}" if m.choice else ""
         res.add(f"step_s.{key}", t_ours, "s", f"fixed point, {prog.n_cells} cells x {prog.n_layers} layers, "
                 f"{threads} thread(s){ran}")
