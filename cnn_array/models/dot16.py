@@ -59,11 +59,19 @@ def fits(coef_abs_sum: float, y_max: int) -> bool:
     return hi < 2 ** 15 and coef_abs_sum * max(hi, 128) < 2 ** 31
 
 
-def pair_planes(planes: np.ndarray, rows: np.ndarray, width: int) -> np.ndarray:
+def pair_planes(planes: np.ndarray, rows: np.ndarray, width: int, origin: int = 0) -> np.ndarray:
     """The int32 pair planes of int16 ``planes``: row k of the result holds, for each compute
     index, the words of plane rows ``rows[k, 0]`` (low half) and ``rows[k, 1]`` (high half; -1:
-    a zero word); ``width`` columns (at least the planes', zeros beyond: a tile may run past)."""
-    out = np.zeros((rows.shape[0], width), np.int32)
+    a zero word); ``width`` columns (at least the planes', zeros beyond: a tile may run past).
+
+    Every row starts a whole number of 64-byte lines after the first, and column ``origin`` (the
+    first tile's) sits on a line boundary, so a tile at ``origin`` + 16 j loads whole lines: a
+    load that straddles two lines costs two, and at 128 x 128 x 3 the misaligned rows made the
+    bundles 1.2x slower (docs/performance.md)."""
+    pitch = -(-width // LANES) * LANES
+    raw = np.zeros(rows.shape[0] * pitch + LANES, np.int32)
+    skip = (-(raw.ctypes.data // 4) - origin) % LANES          # (numpy aligns to 16 bytes at least)
+    out = raw[skip:skip + rows.shape[0] * pitch].reshape(rows.shape[0], pitch)
     m = planes.shape[1]
     for k, (a, b) in enumerate(rows):
         lo = planes[a].astype(np.int32) & 0xFFFF

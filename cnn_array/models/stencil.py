@@ -827,10 +827,14 @@ class StencilModel:
         r0, r1 = self.rows_run
         self.span = (r0 * P, (r1 - 1) * P + C) if r1 > r0 else (0, 0)
         span = self.span[1] - self.span[0]
-        # blocks of about BLOCK words, as many per thread (the rows are split statically)
+        self.pair_dots, self.pr_plan, self.pairs = self._pair_plan(pair_dots)
+        # blocks of about BLOCK words, as many per thread (the rows are split statically); with
+        # pair dots a whole number of tiles, so that every tile's pair-plane words start a line
         threads = threads if self.parallel else 1
         nb = threads * max(1, round(span / BLOCK / threads))
         self.block = block_length(span, nb, L, np.dtype(word).itemsize)
+        if self.pair_dots:
+            self.block = -(-self.block // dot16.LANES) * dot16.LANES
         live = self._flat((~prog.fixed).reshape(R, C))
         self.live_mask = np.where(live, -1, 0).astype(np.int64)    # all ones for a live cell, 0 fixed or halo
         # cells whose words a step leaves alone (fixed cells, halo columns), by block
@@ -860,7 +864,6 @@ class StencilModel:
         shaped = self.dp.shaped                              # both fits always checked (_cell_shaped)
         self.layout = (has_self_plane, has_bias, shaped or acc_max > self.dp.a_hi, shaped or self._du_may_overflow())
         # (the one-thread and the split kernel; a kernel compiles or loads at its first call)
-        self.pair_dots, self.pr_plan, self.pairs = self._pair_plan(pair_dots)
         self._runs = tuple(_kernel(self.dp.modes, (self.dp.ef, self.dp.dither), self.f64, self.layout, split,
                                    self.dp.narrow, self.pair_dots) for split in (False, True))
         # the kernel's argument groups that do not change between calls
@@ -935,14 +938,14 @@ class StencilModel:
                for u in range(len(self.bn_q)) for i in range(3)]
         if len(src) % 2:
             src.append((src[-1][0], src[-1][1], [-1, -1, -1]))     # (its plane words are zero)
-        stride = self._xs.shape[2]                           # (one layer's padded words)
+        stride = (self.rows + 2) * self.pitch + dot16.LANES   # (one layer's padded words: ``_xs``)
         plan, rows = [], []
         for k in range(0, len(src), 2):
             (q0, f0, r0), (q1, f1, r1) = src[k], src[k + 1]
             plan.append((q0 * stride + f0, q1 * stride + f1))
             rows += [(r0[j], r1[j]) for j in range(3)]
         return True, np.array(plan, np.int64), dot16.pair_planes(self.planes, np.array(rows, np.int64),
-                                                                 self.planes.shape[1] + dot16.LANES)
+                                                                 self.planes.shape[1] + dot16.LANES, self.span[0])
 
     @staticmethod
     def _taps(prog: Program, P: int) -> list[tuple]:
