@@ -602,6 +602,42 @@ def test_pair_dots_give_the_float_bundles_words(seed):
     _compare(prog, 40, cells, words, x0, w0, split=17)
 
 
+def test_pair_planes_start_on_cache_lines_and_hold_both_words():
+    """``dot16.pair_planes`` for random int16 planes, pairings (a -1: a zero high half), widths and
+    first-tile columns: every row starts a whole number of 64-byte lines after the first, the
+    origin column sits on a line boundary (a tile at origin + 16 j loads whole lines), each word
+    holds its low plane's word in its low half and its high plane's in its high half, and the
+    columns past the planes' are zero."""
+    rng = np.random.default_rng(77)
+    for _ in range(20):
+        n_planes, m = int(rng.integers(2, 9)), int(rng.integers(1, 300))
+        planes = rng.integers(-2 ** 15, 2 ** 15, (n_planes, m)).astype(np.int16)
+        rows = rng.integers(0, n_planes, (int(rng.integers(1, 6)), 2))
+        rows[rng.random(rows.shape[0]) < 0.3, 1] = -1
+        width, origin = m + int(rng.integers(0, 40)), int(rng.integers(0, m))
+        out = dot16.pair_planes(planes, rows, width, origin)
+        assert out.shape[0] == rows.shape[0] and out.shape[1] >= width and out.dtype == np.int32
+        assert out.strides[0] % 64 == 0 and (out.ctypes.data + 4 * origin) % 64 == 0
+        lo = (out[:, :m] << 16) >> 16
+        hi = out[:, :m] >> 16
+        assert np.array_equal(lo, planes[rows[:, 0]])
+        assert np.array_equal(hi, np.where(rows[:, 1:] >= 0, planes[rows[:, 1]], 0))
+        assert not out[:, m:].any()
+
+
+@needs_vnni
+def test_pair_dot_blocks_are_whole_tiles():
+    """With pair dots every block is a whole number of 16-cell tiles starting at the compute
+    range's first column, so every tile's pair-plane loads are whole cache lines."""
+    prog = random_deformation(np.random.default_rng(5100), 64, 64, ellipsoid_net=True)
+    for par in (False, True):
+        m = StencilModel(prog, parallel=par)
+        if not m.pair_dots:
+            pytest.skip("the program does not take pair dot products")
+        assert m.block % dot16.LANES == 0
+        assert (m.pairs.ctypes.data + 4 * m.span[0]) % 64 == 0 and m.pairs.strides[0] % 64 == 0
+
+
 def test_the_pair_dot_bound_covers_the_worst_sums():
     """``dot16.fits`` against the worst case computed exactly: every coefficient word at +-|c|
     and every source word at the extreme of its range, split as the kernel splits it (low 8 bits
