@@ -9,10 +9,10 @@ The machine's limits are measured in the same run, with as many threads as our s
 bandwidth (a numba copy over buffers as large as the step's working set, so data that fits a cache
 is timed at that cache's speed; a 64 MB copy is reported beside it for DRAM) and the multiply-
 accumulate peak (float64 DGEMM through numpy's BLAS, 512 x 512, which runs close to the FMA units'
-peak, on one core, times the step's threads). numpy's BLAS runs on one thread for the whole bench:
+peak, on one core, times the step's threads). ``cnnchip bench`` holds numpy's BLAS to one thread:
 OpenBLAS's worker threads spin for about 0.1 s after each call (its default thread timeout, 2**28
 cycles) and took the second core from the split step timed after the DGEMM of each round
-(docs/performance.md, "A spinning BLAS thread beside the step"). The fraction of the limit is the
+(docs/performance.md, "What the array bench's slow phases were"). The fraction of the limit is the
 roofline time max(bytes / bandwidth, MACs / peak) over the measured step time. The step, scipy's
 step and both limits run in turn, round after round (``common.interleaved``), and each ratio is the
 median of its per-round ratios: on this shared host one workload timed after another can land in a
@@ -32,7 +32,6 @@ import numba
 import numpy as np
 import scipy.sparse as sp
 from numba import njit, prange
-from threadpoolctl import threadpool_limits
 
 from .common import Results, best_time, cpu_hog, interleaved, median_time
 
@@ -110,7 +109,7 @@ def thread_scaling(threads: int, quick: bool) -> tuple[float, float]:
 
 def _dgemm_timer(quick: bool) -> tuple[Callable[[], None], int]:
     """A float64 DGEMM through numpy's BLAS (512 x 512; 256 quick) and its multiply-accumulates
-    per call (on one core: ``run`` holds BLAS to one thread)."""
+    per call (on one core: ``cnnchip bench`` holds BLAS to one thread)."""
     n = 256 if quick else 512
     a = np.random.default_rng(0).standard_normal((n, n))
     b = a.T.copy()
@@ -158,12 +157,6 @@ def _scipy_step(prog, t=None):
 
 
 def run(quick: bool = False) -> Results:
-    """The array bench, with numpy's BLAS held to one thread (no BLAS worker spins beside the step)."""
-    with threadpool_limits(limits=1, user_api="blas"):
-        return _run(quick)
-
-
-def _run(quick: bool) -> Results:
     from cnn_array import library
     from cnn_array.models.stencil import StencilModel
     from cnn_array.patterns import make

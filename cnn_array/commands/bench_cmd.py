@@ -47,6 +47,7 @@ def add_parser(sub: argparse._SubParsersAction, name: str, summary: str) -> None
 
 
 def run(args: argparse.Namespace) -> int:
+    from threadpoolctl import threadpool_limits
     table = available()
     names = args.names or list(table)
     unknown = [n for n in names if n not in table]
@@ -59,7 +60,11 @@ def run(args: argparse.Namespace) -> int:
     for name in names:
         mod = importlib.import_module(table[name])
         print(f"[{name}]", flush=True)
-        res = mod.run(quick=args.quick)
+        # numpy's BLAS on one thread: OpenBLAS's workers spin for about 0.1 s after each call and
+        # took the second core from the kernels timed next (docs/performance.md, "What the array
+        # bench's slow phases were"); the array bench's DGEMM peak is one core's for the same reason
+        with threadpool_limits(limits=1, user_api="blas"):
+            res = mod.run(quick=args.quick)
         for line in res.lines:
             print(line, flush=True)
         figures.update(res.figures)
