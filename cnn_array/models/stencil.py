@@ -750,6 +750,8 @@ class StencilModel:
         L = prog.n_layers
         P = self.pitch = C + 2
         self.shape = (L, R + 2, P)
+        # one layer's padded state words in ``_xs`` and ``_ws`` (a dot16 tile may read LANES past the end)
+        self._layer_words = (R + 2) * P + LANES
         M = R * P - 2
         pl = self._taps(prog, P)
         self.f64, acc_max = self._bounds(pl)
@@ -834,7 +836,7 @@ class StencilModel:
         nb = threads * max(1, round(span / BLOCK / threads))
         self.block = block_length(span, nb, L, np.dtype(word).itemsize)
         if self.pair_dots:
-            self.block = -(-self.block // dot16.LANES) * dot16.LANES
+            self.block = -(-self.block // LANES) * LANES
         live = self._flat((~prog.fixed).reshape(R, C))
         self.live_mask = np.where(live, -1, 0).astype(np.int64)    # all ones for a live cell, 0 fixed or halo
         # cells whose words a step leaves alone (fixed cells, halo columns), by block
@@ -852,8 +854,8 @@ class StencilModel:
         # half of the net then nearly fits its L2, docs/performance.md), else the kernel's words
         sw = np.int32 if self.dp.narrow else word
         self.state_dtype = np.dtype(sw)
-        self._xs = np.zeros((2, L, (R + 2) * P + dot16.LANES), sw)     # (a dot16 tile may read past the end)
-        self._ws = np.zeros((2, L, (R + 2) * P + dot16.LANES), sw)
+        self._xs = np.zeros((2, L, self._layer_words), sw)
+        self._ws = np.zeros((2, L, self._layer_words), sw)
         self._ev_flat = np.zeros(M, np.int64)                # events per cell of the compute range
         # error-feedback remainders of two steps (noise-shaped programs), padded like the state
         self._es = np.zeros((2, 2, L, (R + 2) * P) if self.dp.shaped else (2, 2, 1, 1), word)
@@ -938,7 +940,7 @@ class StencilModel:
                for u in range(len(self.bn_q)) for i in range(3)]
         if len(src) % 2:
             src.append((src[-1][0], src[-1][1], [-1, -1, -1]))     # (its plane words are zero)
-        stride = (self.rows + 2) * self.pitch + dot16.LANES   # (one layer's padded words: ``_xs``)
+        stride = self._layer_words
         plan, rows = [], []
         for k in range(0, len(src), 2):
             (q0, f0, r0), (q1, f1, r1) = src[k], src[k + 1]
