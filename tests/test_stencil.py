@@ -602,12 +602,11 @@ def test_pair_dots_give_the_float_bundles_words(seed):
     _compare(prog, 40, cells, words, x0, w0, split=17)
 
 
-def test_pair_planes_start_on_cache_lines_and_hold_both_words():
+def test_pair_planes_are_tile_major_on_cache_lines_and_hold_both_words():
     """``dot16.pair_planes`` for random int16 planes, pairings (a -1: a zero high half), widths and
-    first-tile columns: every row starts a whole number of 64-byte lines after the first, the
-    origin column sits on a line boundary (a tile at origin + 16 j loads whole lines), each word
-    holds its low plane's word in its low half and its high plane's in its high half, and the
-    columns past the planes' are zero."""
+    first-tile columns: tile j holds compute indices origin + 16 j .. + 15 of every pair row, one
+    run of whole 64-byte lines starting on a line; each word holds its low plane's word in its
+    low half and its high plane's in its high half; the columns past the planes' are zero."""
     rng = np.random.default_rng(77)
     for _ in range(20):
         n_planes, m = int(rng.integers(2, 9)), int(rng.integers(1, 300))
@@ -616,42 +615,45 @@ def test_pair_planes_start_on_cache_lines_and_hold_both_words():
         rows[rng.random(rows.shape[0]) < 0.3, 1] = -1
         width, origin = m + int(rng.integers(0, 40)), int(rng.integers(0, m))
         out = dot16.pair_planes(planes, rows, width, origin)
-        assert out.shape[0] == rows.shape[0] and out.shape[1] >= width and out.dtype == np.int32
-        assert out.strides[0] % 64 == 0 and (out.ctypes.data + 4 * origin) % 64 == 0
-        lo = (out[:, :m] << 16) >> 16
-        hi = out[:, :m] >> 16
-        assert np.array_equal(lo, planes[rows[:, 0]])
-        assert np.array_equal(hi, np.where(rows[:, 1:] >= 0, planes[rows[:, 1]], 0))
-        assert not out[:, m:].any()
+        assert out.shape[1:] == (rows.shape[0], dot16.LANES) and out.dtype == np.int32
+        assert out.shape[0] * dot16.LANES >= width - origin and out.flags.c_contiguous
+        assert out.ctypes.data % 64 == 0
+        flat = out.transpose(1, 0, 2).reshape(rows.shape[0], -1)       # (row, compute index - origin)
+        lo = (flat[:, :m - origin] << 16) >> 16
+        hi = flat[:, :m - origin] >> 16
+        assert np.array_equal(lo, planes[rows[:, 0], origin:])
+        assert np.array_equal(hi, np.where(rows[:, 1:] >= 0, planes[rows[:, 1], origin:], 0))
+        assert not flat[:, m - origin:].any()
 
 
 @needs_vnni
 def test_pair_dot_blocks_are_whole_tiles():
     """With pair dots every block is a whole number of 16-cell tiles starting at the compute
-    range's first column, so every tile's pair-plane loads are whole cache lines."""
+    range's first column, so every tile is one of the pair planes' tiles, on whole cache lines."""
     prog = random_deformation(np.random.default_rng(5100), 64, 64, ellipsoid_net=True)
     for par in (False, True):
         m = StencilModel(prog, parallel=par)
         if not m.pair_dots:
             pytest.skip("the program does not take pair dot products")
         assert m.block % dot16.LANES == 0
-        assert (m.pairs.ctypes.data + 4 * m.span[0]) % 64 == 0 and m.pairs.strides[0] % 64 == 0
+        assert m.pairs.ctypes.data % 64 == 0 and m.pairs.shape[0] * dot16.LANES >= m.span[1] - m.span[0]
 
 
 def test_the_pair_dot_bound_covers_the_worst_sums():
     """``dot16.fits`` against the worst case computed exactly: every coefficient word at +-|c|
-    and every source word at the extreme of its range, split as the kernel splits it (low 8 bits
-    sign-extended, the rest shifted down): an accepted case never leaves int32 nor its high
-    parts int16, and 23-bit words with full int16 planes, which could, are refused."""
+    and every source word at the extreme of its range, split as the kernel splits it (the low
+    byte, 0 .. 255, and the word shifted down by 8): an accepted case never leaves int32, its high
+    parts int16 nor its words 24 bits, and 23-bit words with full int16 planes, which could, are
+    refused."""
     def split(y: int) -> tuple[int, int]:
-        lo = ((y & 0xFF) ^ 0x80) - 0x80
-        assert (y - lo) % 256 == 0
-        return (y - lo) >> 8, lo
+        lo = y & 0xFF
+        assert (y - lo) % 256 == 0 and (y - lo) >> 8 == y >> 8
+        return y >> 8, lo
 
     def worst(s_sum: int, y_max: int) -> int:
         """The largest |sum| of either accumulator: every term at its largest part, one sign."""
         his = [abs(split(y)[0]) for y in (y_max, -y_max - 1)]       # (|hi| grows with |y|)
-        return s_sum * max(128, *his), max(his)
+        return s_sum * max(255, *his), max(his)
 
     for bits in range(8, 25):
         y_max = 2 ** (bits - 1) - 1
@@ -659,6 +661,7 @@ def test_the_pair_dot_bound_covers_the_worst_sums():
             if dot16.fits(s_sum, y_max):
                 total, hi = worst(s_sum, y_max)
                 assert total < 2 ** 31 and hi < 2 ** 15, (bits, s_sum)
+                assert y_max < 2 ** 23, bits           # (the byte shuffles take bits 0 .. 23 of a word)
     assert dot16.fits(21 * 32767, 2 ** 17 - 1)            # falcon-fpga's 18-bit words, any int16 planes
     assert not dot16.fits(21 * 32767, 2 ** 22 - 1)        # 23-bit words: the high sums could overflow
     assert worst(21 * 32767, 2 ** 22 - 1)[0] >= 2 ** 31

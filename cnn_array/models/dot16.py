@@ -8,12 +8,15 @@ one of 16 int32 lanes, in one instruction. So two taps of a cell go into one lan
 coefficient words sit side by side in an int32 "pair plane" word, and their two source words
 are put side by side at run time.
 
-A source word is a state word of up to 23 bits, so it is split into y = 256 * hi + lo, with lo
-the sign-extended low 8 bits (-128 .. 127) and hi = (y - lo) / 256, exactly. Two int32
-accumulators per destination layer collect sum(c * lo) and sum(c * hi), and the tap sum is
-lo_sum + 256 * hi_sum. Every sum is an exact integer as long as neither accumulator can leave
-int32; ``fits`` checks that from the coefficient words and the state range. The result is the
-same integer as the float64 (or int64) path's, in any order of the taps.
+A source word is a state word of up to 24 bits, so it is split into y = 256 * hi + lo, with lo
+its low 8 bits (0 .. 255) and hi = y >> 8 (arithmetic: bits 8 .. 23 of the word), exactly. So both
+halves of a pair word are bytes of the two source words, and one byte shuffle each builds the low
+and the high pair words (``vpermt2b``; the low one then masked): the sign-extending split this
+replaced took 14 shifts and logic operations a pair beside its 6 dot products, and bound the tile
+(docs/performance.md). Two int32 accumulators per destination layer collect sum(c * lo) and
+sum(c * hi), and the tap sum is lo_sum + 256 * hi_sum. Every sum is an exact integer as long as
+neither accumulator can leave int32; ``fits`` checks that from the coefficient words and the state
+range. The result is the same integer as the float64 (or int64) path's, in any order of the taps.
 
 ``tile`` is an LLVM intrinsic: sixteen cells of every source pair into the three destination
 layers' accumulators. It runs only where the CPU has AVX512-VNNI and AVX512-BW (``available``).
@@ -34,6 +37,14 @@ __all__ = ["LANES", "acc_pitch", "available", "fits", "pair_planes", "tile"]
 LANES = 16                  # int32 lanes of a zmm register: cells per tile
 _I32 = ir.IntType(32)
 _V32 = ir.VectorType(_I32, LANES)
+_V8 = ir.VectorType(ir.IntType(8), 4 * LANES)
+# byte k of the two sources' 128 bytes (little-endian words, the second source's from 64): a pair
+# word's low half is the first source's byte 0 (then masked to 0 .. 255), its high half the
+# second's; the high parts are bytes 1 and 2 of each, the word's bits 8 .. 23 (= y >> 8 as int16)
+_LO_BYTES = ir.Constant(ir.VectorType(_I32, 4 * LANES),
+                        [v for i in range(LANES) for v in (4 * i, 4 * i + 1, 64 + 4 * i, 64 + 4 * i + 1)])
+_HI_BYTES = ir.Constant(ir.VectorType(_I32, 4 * LANES),
+                        [v for i in range(LANES) for v in (4 * i + 1, 4 * i + 2, 64 + 4 * i + 1, 64 + 4 * i + 2)])
 
 
 @functools.cache
@@ -54,29 +65,34 @@ def available() -> bool:
 def fits(coef_abs_sum: float, y_max: int) -> bool:
     """Whether both int32 accumulators stay exact: ``coef_abs_sum`` is the largest sum over a
     destination layer's bundle taps of |coefficient word| in any cell, ``y_max`` the largest
-    |source word|. The high parts must fit int16 too."""
-    hi = (y_max + 128) // 256 + 1
-    return hi < 2 ** 15 and coef_abs_sum * max(hi, 128) < 2 ** 31
+    |source word|. The high parts (y >> 8, at most (y_max >> 8) + 1 in magnitude) must fit int16,
+    which also keeps every word within the 24 bits the byte shuffles take; the low parts are at
+    most 255."""
+    hi = (y_max >> 8) + 1
+    return hi < 2 ** 15 and coef_abs_sum * max(hi, 255) < 2 ** 31
 
 
 def pair_planes(planes: np.ndarray, rows: np.ndarray, width: int, origin: int = 0) -> np.ndarray:
-    """The int32 pair planes of int16 ``planes``: row k of the result holds, for each compute
-    index, the words of plane rows ``rows[k, 0]`` (low half) and ``rows[k, 1]`` (high half; -1:
-    a zero word); ``width`` columns (at least the planes', zeros beyond: a tile may run past).
+    """The int32 pair planes of int16 ``planes``, tile-major: ``out[j, k, i]`` holds, for compute
+    index ``origin + 16 j + i``, the words of plane rows ``rows[k, 0]`` (low half) and
+    ``rows[k, 1]`` (high half; -1: a zero word); tiles up to column ``width`` (at least the
+    planes', zeros beyond: a tile may run past).
 
-    Every row starts a whole number of 64-byte lines after the first, and column ``origin`` (the
-    first tile's) sits on a line boundary, so a tile at ``origin`` + 16 j loads whole lines: a
-    load that straddles two lines costs two, and at 128 x 128 x 3 the misaligned rows made the
-    bundles 1.2x slower (docs/performance.md)."""
-    pitch = -(-width // LANES) * LANES
-    raw = np.zeros(rows.shape[0] * pitch + LANES, np.int32)
-    skip = (-(raw.ctypes.data // 4) - origin) % LANES          # (numpy aligns to 16 bytes at least)
-    out = raw[skip:skip + rows.shape[0] * pitch].reshape(rows.shape[0], pitch)
-    m = planes.shape[1]
+    A tile's words for every pair are one contiguous run of whole 64-byte lines, so a step reads
+    the pair planes as one sequential stream. Row-major planes (a row per pair and destination,
+    33 rows at 128 x 128 x 3) were as many streams, more than the hardware prefetchers follow,
+    and the tiles waited on the L3 (docs/performance.md)."""
+    n_tiles = -(-(width - origin) // LANES)
+    raw = np.zeros(n_tiles * rows.shape[0] * LANES + LANES, np.int32)
+    skip = (-(raw.ctypes.data // 4)) % LANES                  # (numpy aligns to 16 bytes at least)
+    out = raw[skip:skip + n_tiles * rows.shape[0] * LANES].reshape(n_tiles, rows.shape[0], LANES)
+    m = planes.shape[1] - origin
     for k, (a, b) in enumerate(rows):
-        lo = planes[a].astype(np.int32) & 0xFFFF
-        hi = planes[b].astype(np.int32) << 16 if b >= 0 else 0
-        out[k, :m] = lo | hi
+        lo = planes[a, origin:].astype(np.int32) & 0xFFFF
+        hi = planes[b, origin:].astype(np.int32) << 16 if b >= 0 else 0
+        col = np.zeros(n_tiles * LANES, np.int32)
+        col[:m] = lo | hi
+        out[:, k, :] = col.reshape(n_tiles, LANES)
     return out
 
 
@@ -113,8 +129,8 @@ def tile(typingctx, acc, x, pairs, plan, d0, d1, d2, o, kc, t, first):
     accumulator rows, float64 or int64 words) at columns t .. t + 15 ``first`` ? set to : plus
     the tap sums. ``x``: the padded state words, flat (every layer's row after the other);
     ``plan`` (``StencilModel._pair_plan``): per pair, the flat index in ``x`` of both sources
-    (at o + t), and ``pairs`` rows 3 k .. 3 k + 2 (column kc ..) hold pair k's coefficient words
-    for each destination. The two int32 sums per destination stay in registers over the pairs
+    (at o + t), and ``pairs[kc, 3 k .. 3 k + 2]`` (``pair_planes``: tile kc) hold pair k's
+    coefficient words for each destination. The two int32 sums per destination stay in registers over the pairs
     (an LLVM loop)."""
     def codegen(context, builder, sig, args):
         acc_t, x_t, pp_t, plan_t = sig.args[:4]
@@ -140,21 +156,18 @@ def tile(typingctx, acc, x, pairs, plan, d0, d1, d2, o, kc, t, first):
             ph.add_incoming(_splat(0), entry)
             sums.append(ph)
 
-        lows, highs = [], []
         ot = builder.add(ov, tv)
+        ys = []
         for c in (0, 1):
             off = builder.load(_ptr(context, builder, plan_t, pl, [k, ir.Constant(i64, c)]))
             y = _load(builder, _ptr(context, builder, x_t, xv, [builder.add(ot, off)]))
-            lo = builder.ashr(builder.shl(y, _splat(24)), _splat(24))
-            lows.append(lo)
-            highs.append(builder.ashr(builder.sub(y, lo), _splat(8)))
-        mask = _splat(0xFFFF)
-        lo_pair = builder.or_(builder.and_(lows[0], mask), builder.shl(lows[1], _splat(16)))
-        hi_pair = builder.or_(builder.and_(highs[0], mask), builder.shl(highs[1], _splat(16)))
+            ys.append(builder.bitcast(y, _V8))
+        lo_pair = builder.and_(builder.bitcast(builder.shuffle_vector(ys[0], ys[1], _LO_BYTES), _V32), _splat(0x00FF00FF))
+        hi_pair = builder.bitcast(builder.shuffle_vector(ys[0], ys[1], _HI_BYTES), _V32)
         new = []
         for j in range(3):
             row = builder.add(builder.mul(k, ir.Constant(i64, 3)), ir.Constant(i64, j))
-            c = _load(builder, _ptr(context, builder, pp_t, pp, [row, kcv]))
+            c = _load(builder, _ptr(context, builder, pp_t, pp, [kcv, row, ir.Constant(i64, 0)]))
             new.append(builder.call(dot, [sums[2 * j], c, lo_pair]))
             new.append(builder.call(dot, [sums[2 * j + 1], c, hi_pair]))
         k1 = builder.add(k, ir.Constant(i64, 1))

@@ -456,7 +456,7 @@ def _kernel(modes: tuple, noise: tuple, f64: bool, layout: tuple, parallel: bool
                             d0, d1, d2 = bn_dst[0, 0], bn_dst[0, 1], bn_dst[0, 2]
                             xflat = x.ravel()
                             for t in range(0, n, LANES):
-                                tile(acc, xflat, pairs, pr_plan, d0, d1, d2, o, k0 + t, t, first)
+                                tile(acc, xflat, pairs, pr_plan, d0, d1, d2, o, (k0 - c_lo + t) // LANES, t, first)
                         for u in range(0 if dot16 else bn_dst.shape[0]):
                             a0 = acc[bn_dst[u, 0]]
                             a1 = acc[bn_dst[u, 1]]
@@ -917,8 +917,8 @@ class StencilModel:
         and any of that missing is refused. The plan has a row per pair of bundle sources: the
         flat index of each in the padded state words (layer x a layer's length + offset); pair k's
         coefficient words for the three destination layers are rows 3 k .. 3 k + 2 of the pair
-        planes. An odd source pairs with a zero plane."""
-        none = (False, np.zeros((0, 2), np.int64), np.zeros((1, 1), np.int32))
+        planes' tiles (``dot16.pair_planes``). An odd source pairs with a zero plane."""
+        none = (False, np.zeros((0, 2), np.int64), np.zeros((1, 1, 1), np.int32))
         if wanted is False:
             return none
         dst = {tuple(d) for d in self.bn_dst}
@@ -984,7 +984,7 @@ class StencilModel:
         bias words, the state read and written (x, and w for second-order cells; ``state_dtype``),
         padded layout."""
         L, S = self.prog.n_layers, self.span[1] - self.span[0]
-        bundles = self.pairs.itemsize * self.pairs.shape[0] if self.pair_dots else \
+        bundles = self.pairs.itemsize * self.pairs.shape[1] if self.pair_dots else \
             self.planes.itemsize * 9 * len(self.bn_dst)                  # (per cell)
         words = (bundles + self.planes.itemsize * int(self.pl_streamed.sum())) * S
         words += self.wide[0].size * (8 * 5 + 8)          # the wide words' remainders and their indices
