@@ -11,12 +11,13 @@ are put side by side at run time.
 A source word is a state word of up to 24 bits, so it is split into y = 256 * hi + lo, with lo
 its low 8 bits (0 .. 255) and hi = y >> 8 (arithmetic: bits 8 .. 23 of the word), exactly. So both
 halves of a pair word are bytes of the two source words, and one byte shuffle each builds the low
-and the high pair words (``vpermt2b``; the low one then masked): the sign-extending split this
-replaced took 14 shifts and logic operations a pair beside its 6 dot products, and bound the tile
-(docs/performance.md). Two int32 accumulators per destination layer collect sum(c * lo) and
-sum(c * hi), and the tap sum is lo_sum + 256 * hi_sum. Every sum is an exact integer as long as
-neither accumulator can leave int32; ``fits`` checks that from the coefficient words and the state
-range. The result is the same integer as the float64 (or int64) path's, in any order of the taps.
+and the high pair words (``vpermt2b`` on a CPU with AVX512-VBMI, another byte-shuffle sequence of
+LLVM's choice elsewhere; the low one then masked), where the sign-extending split this replaced
+took 14 shifts and logic operations a pair beside its 6 dot products. Two int32 accumulators per
+destination layer collect sum(c * lo) and sum(c * hi), and the tap sum is lo_sum + 256 * hi_sum.
+Every sum is an exact integer as long as neither accumulator can leave int32; ``fits`` checks that
+from the coefficient words and the state range. The result is the same integer as the float64 (or
+int64) path's, in any order of the taps.
 
 ``tile`` is an LLVM intrinsic: sixteen cells of every source pair into the three destination
 layers' accumulators. It runs only where the CPU has AVX512-VNNI and AVX512-BW (``available``).
