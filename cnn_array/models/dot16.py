@@ -80,9 +80,9 @@ def pair_planes(planes: np.ndarray, rows: np.ndarray, width: int, origin: int = 
     planes', zeros beyond: a tile may run past).
 
     A tile's words for every pair are one contiguous run of whole 64-byte lines, so a step reads
-    the pair planes as one sequential stream. Row-major planes (a row per pair and destination,
-    33 rows at 128 x 128 x 3) were as many streams, more than the hardware prefetchers follow,
-    and the tiles waited on the L3 (docs/performance.md)."""
+    the pair planes as one sequential stream; row-major planes (a row per pair and destination,
+    33 rows at 128 x 128 x 3) were as many streams, and the step ran 1.13-1.22x slower
+    (docs/performance.md, eleventh stop)."""
     n_tiles = -(-(width - origin) // LANES)
     raw = np.zeros(n_tiles * rows.shape[0] * LANES + LANES, np.int32)
     skip = (-(raw.ctypes.data // 4)) % LANES                  # (numpy aligns to 16 bytes at least)
@@ -131,8 +131,8 @@ def tile(typingctx, acc, x, pairs, plan, d0, d1, d2, o, kc, t, first):
     the tap sums. ``x``: the padded state words, flat (every layer's row after the other);
     ``plan`` (``StencilModel._pair_plan``): per pair, the flat index in ``x`` of both sources
     (at o + t), and ``pairs[kc, 3 k .. 3 k + 2]`` (``pair_planes``: tile kc) hold pair k's
-    coefficient words for each destination. The two int32 sums per destination stay in registers over the pairs
-    (an LLVM loop)."""
+    coefficient words for each destination. The two int32 sums per destination stay in
+    registers over the pairs (an LLVM loop)."""
     def codegen(context, builder, sig, args):
         acc_t, x_t, pp_t, plan_t = sig.args[:4]
         a, xv, pp, pl, d0v, d1v, d2v, ov, kcv, tv, firstv = args
