@@ -80,9 +80,9 @@ def pair_planes(planes: np.ndarray, rows: np.ndarray, width: int, origin: int = 
     planes', zeros beyond: a tile may run past).
 
     A tile's words for every pair are one contiguous run of whole 64-byte lines, so a step reads
-    the pair planes as one sequential stream; row-major planes (a row per pair and destination,
-    33 rows at 128 x 128 x 3) were as many streams, and the step ran 1.13-1.22x slower
-    (docs/performance.md, eleventh stop)."""
+    the pair planes as one sequential stream; with row-major planes (a row per pair and
+    destination, 33 rows at 128 x 128 x 3: as many streams) and the older pair-word split, which
+    alone changed nothing, the step ran 1.13-1.22x slower (docs/performance.md, eleventh stop)."""
     n_tiles = -(-(width - origin) // LANES)
     raw = np.zeros(n_tiles * rows.shape[0] * LANES + LANES, np.int32)
     skip = (-(raw.ctypes.data // 4)) % LANES                  # (numpy aligns to 16 bytes at least)

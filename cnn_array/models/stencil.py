@@ -831,7 +831,8 @@ class StencilModel:
         span = self.span[1] - self.span[0]
         self.pair_dots, self.pr_plan, self.pairs = self._pair_plan(pair_dots)
         # blocks of about BLOCK words, as many per thread (the rows are split statically); with
-        # pair dots a whole number of tiles, so that every tile's pair-plane words start a line
+        # pair dots a whole number of tiles, so that a tile's index in the tile-major pair planes,
+        # (k0 - c_lo + t) / LANES, is exact
         threads = threads if self.parallel else 1
         nb = threads * max(1, round(span / BLOCK / threads))
         self.block = block_length(span, nb, L, np.dtype(word).itemsize)
